@@ -1,0 +1,32 @@
+# One entry point for users and CI. `make setup` is idempotent: it creates or reuses .venv/.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+# CPU build by default (it lies on these machines' disk); a CUDA user sets e.g.
+#   make setup TORCH_SPEC="torch==2.13.0 --index-url https://download.pytorch.org/whl/cu126"
+TORCH_SPEC ?= torch==2.13.0
+PIP := $(PY) -m pip --disable-pip-version-check
+
+.PHONY: setup demo test clean
+
+$(VENV)/.deps: pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install --quiet $(TORCH_SPEC)
+	$(PIP) install --quiet --no-deps mbrl==0.2.0
+	$(PIP) install --quiet ".[test]"
+	touch $@
+
+setup: $(VENV)/.deps
+	# Reinstall the plugin itself (not editable) so that tests see the built wheel's contents.
+	$(PIP) install --quiet --no-deps --force-reinstall .
+
+demo: setup
+	$(VENV)/bin/mbrl-symbolic root_dir=$(abspath exp) $(DEMO_ARGS)
+	@echo "Learned equations (elites, last training round):"
+	@cat "$$(ls -td exp/pets/default/toy_1d/*/* | head -1)/equations.md"
+
+test: setup
+	cd tests && $(abspath $(VENV))/bin/python -m pytest -q $(PYTEST_ARGS)
+
+clean:
+	rm -rf $(VENV) exp build *.egg-info

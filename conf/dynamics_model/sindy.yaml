@@ -1,0 +1,5 @@
+# @package _global_
+# The symbolic ensemble with pysindy as its regression backend.
+defaults:
+  - symbolic
+  - override /symbolic_regressor: sindy

@@ -1,0 +1,28 @@
+# @package _global_
+# Symbolic-PETS: an ensemble of Operon expressions (mbrl_symbolic.SymbolicEnsemble).
+# Every key is overridable, e.g. dynamics_model.regressor.population_size=5000; the regressor
+# node comes from the symbolic_regressor group (operon by default).
+defaults:
+  - /symbolic_regressor: operon
+
+dynamics_model:
+  _target_: mbrl_symbolic.SymbolicEnsemble
+  _recursive_: false
+  device: ${device}
+  in_size: ???
+  out_size: ???
+  ensemble_size: 7
+  propagation_method: random_model
+  seed: ${seed}
+  target_is_delta: ${algorithm.target_is_delta}
+  learned_rewards: ${algorithm.learned_rewards}
+  no_delta_list: ${oc.select:overrides.no_delta_list,null}
+  num_elites: ${oc.select:overrides.num_elites,null}
+  obs_names: ${oc.select:overrides.obs_names,null}
+  act_names: ${oc.select:overrides.act_names,null}
+  output_clip_margin: 10.0
+
+# The ensemble standardises inputs itself and folds that back into its equations, which are
+# therefore in the environment's raw variables; the wrapper must not normalise a second time.
+algorithm:
+  normalize: false

@@ -1,0 +1,34 @@
+# @package _global_
+# The paper's toy 1-D MDP (its Eq. 3 and appendix B.1): learned reward, 10-step episodes.
+overrides:
+  env: toy_1d
+  env_cfg:
+    _target_: mbrl_symbolic.envs.Toy1DEnv
+    max_episode_steps: ${overrides.trial_length}
+  term_fn: no_termination
+  learned_rewards: true
+  trial_length: 10
+  num_steps: 30
+  obs_names: [s]
+  act_names: [a]
+  symbolic_allowed_symbols: add,sub,mul,div,constant,variable,sin,exp,abs
+
+  num_elites: 3
+  model_lr: 7.5e-4
+  model_wd: 3e-5
+  model_batch_size: 256
+  validation_ratio: 0.1
+  freq_train_model: 10
+  patience: 25
+  num_epochs_train_model: 2000
+
+  planning_horizon: 3
+  cem_num_iters: 10
+  cem_elite_ratio: 0.1
+  cem_population_size: 1000
+  cem_alpha: 0.1
+  cem_clipped_normal: true
+
+algorithm:
+  # Random transitions collected before the first model update.
+  initial_exploration_steps: 500

@@ -1,0 +1,3 @@
+from mbrl_symbolic.cli import main
+
+main()
