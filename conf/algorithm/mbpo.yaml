@@ -1,5 +1,5 @@
-# MBRL-lib's algorithm/mbpo.yaml, repaired for gymnasium: the action space's target was
-# `gym.env.Box`, which does not exist.
+# MBRL-lib's algorithm/mbpo.yaml, repaired for gymnasium and Hydra 1.3: the action space's
+# target was `gym.env.Box`, which does not exist, and gymnasium's Box needs arrays.
 name: "mbpo"
 
 normalize: true
@@ -18,7 +18,8 @@ agent:
   _target_: mbrl.third_party.pytorch_sac_pranz24.sac.SAC
   num_inputs: ???
   action_space:
-    _target_: gymnasium.spaces.Box
+    _target_: mbrl_symbolic.envs.box
+    _convert_: all
     low: ???
     high: ???
     shape: ???

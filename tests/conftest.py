@@ -1,0 +1,71 @@
+"""Shared, CI-sized pieces: tiny but real regressor budgets, data from the real toy environment."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import List
+
+import numpy as np
+import pytest
+import torch
+
+import mbrl_symbolic
+from mbrl_symbolic.envs import Toy1DEnv
+
+# Planning batches in tests are small; one thread keeps the 2-core CI machine predictable.
+torch.set_num_threads(1)
+
+# Small Operon searches (well under a second each) used wherever a test needs a real fit.
+TINY_OPERON = {
+    "_target_": "pyoperon.sklearn.SymbolicRegressor",
+    "allowed_symbols": "add,sub,mul,div,constant,variable,sin,cos",
+    "population_size": 60,
+    "generations": 30,
+    "max_evaluations": 3000,
+    "optimizer_iterations": 2,
+    "objectives": ["r2"],
+    "max_length": 20,
+    "n_threads": 1,
+    "max_time": 5,
+}
+TINY_OPERON_OVERRIDES = [
+    "dynamics_model.regressor.population_size=60",
+    "dynamics_model.regressor.generations=30",
+    "dynamics_model.regressor.max_evaluations=3000",
+    "dynamics_model.regressor.n_threads=1",
+]
+
+
+def toy_transitions(n: int, seed: int = 0):
+    """``n`` random-policy transitions of the real toy env: obs, act, next_obs, reward."""
+    env = Toy1DEnv()
+    rng = np.random.default_rng(seed)
+    obs_l, act_l, next_l, rew_l = [], [], [], []
+    obs, _ = env.reset(seed=seed)
+    for _ in range(n):
+        act = rng.uniform(-1, 1, size=1).astype(np.float32)
+        nxt, rew, _, trunc, _ = env.step(act)
+        obs_l.append(obs), act_l.append(act), next_l.append(nxt), rew_l.append(rew)
+        obs = env.reset()[0] if trunc else nxt
+    return (np.array(obs_l), np.array(act_l), np.array(next_l), np.array(rew_l, dtype=np.float32))
+
+
+def run_cli(args: List[str], cwd: Path, timeout: int = 600) -> subprocess.CompletedProcess:
+    """Runs the installed console entry point as a user would, in a fresh process."""
+    env = dict(os.environ, HYDRA_FULL_ERROR="1")
+    return subprocess.run(
+        [sys.executable, "-m", "mbrl_symbolic", f"root_dir={cwd}", "device=cpu", *args],
+        cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout,
+    )
+
+
+@pytest.fixture
+def tiny_operon():
+    return dict(TINY_OPERON)
+
+
+def results_csv(root: Path) -> List[Path]:
+    return sorted(root.rglob("results.csv"))
+
+
+__all__ = ["mbrl_symbolic"]

@@ -1,0 +1,117 @@
+"""Hydra composition through the search-path plugin, from the installed package: every group
+option the plugin ships, MBRL-lib's own main.yaml, and the stock groups it repairs."""
+from pathlib import Path
+
+import hydra
+import omegaconf
+import pytest
+import torch
+from hydra import compose, initialize, initialize_config_dir
+
+import mbrl.planning
+import mbrl.util.common
+import mbrl.util.env
+
+from mbrl_symbolic import SymbolicEnsemble
+from mbrl_symbolic.config import register_resolvers
+
+CONF = Path(__import__("mbrl_symbolic").__file__).parent / "conf"
+MBRL_CONF = Path(mbrl.__file__).parent / "examples" / "conf"
+register_resolvers()
+
+GROUP_OPTIONS = sorted(
+    (group.name, option.stem)
+    for group in CONF.iterdir() if group.is_dir()
+    for option in group.glob("*.yaml")
+)
+
+
+def plugin_cfg(*overrides: str) -> omegaconf.DictConfig:
+    with initialize(version_base="1.1", config_path=None):
+        return compose("mbrl_symbolic", overrides=["device=cpu", *overrides])
+
+
+def mbrl_main_cfg(*overrides: str) -> omegaconf.DictConfig:
+    with initialize_config_dir(version_base="1.1", config_dir=str(MBRL_CONF)):
+        return compose("main", overrides=["device=cpu", *overrides])
+
+
+def build_pets_parts(cfg: omegaconf.DictConfig):
+    """What pets.train builds first: env, model wrapper, and the planning agent."""
+    env, term_fn, reward_fn = mbrl.util.env.EnvHandler.make_env(cfg)
+    model = mbrl.util.common.create_one_dim_tr_model(cfg, env.observation_space.shape, env.action_space.shape)
+    model_env = mbrl.models.ModelEnv(env, model, term_fn, reward_fn, generator=torch.Generator())
+    agent = mbrl.planning.create_trajectory_optim_agent_for_model(
+        model_env, cfg.algorithm.agent, num_particles=cfg.algorithm.num_particles)
+    return env, model, agent
+
+
+def test_every_shipped_option_is_tested():
+    assert {g for g, _ in GROUP_OPTIONS} == {
+        "action_optimizer", "algorithm", "dynamics_model", "overrides", "symbolic_regressor"}
+
+
+@pytest.mark.parametrize("group, option", GROUP_OPTIONS)
+def test_every_group_option_composes(group, option):
+    extra = {
+        # Options whose interpolations need a matching overrides file.
+        ("action_optimizer", "icem"): ["overrides=pets_icem_cartpole"],
+        ("action_optimizer", "mppi"): ["overrides=pets_mppi_halfcheetah"],
+        ("algorithm", "mbpo"): ["overrides=mbpo_cartpole"],
+    }.get((group, option), [])
+    cfg = plugin_cfg(f"{group}={option}", *extra)
+    node = cfg.dynamics_model.regressor if group == "symbolic_regressor" else cfg[group]
+    resolved = omegaconf.OmegaConf.to_container(node, resolve=True, throw_on_missing=False)
+    assert resolved
+
+
+def test_cli_defaults_are_symbolic_pets_on_toy_1d():
+    cfg = plugin_cfg()
+    assert cfg.dynamics_model._target_ == "mbrl_symbolic.SymbolicEnsemble"
+    assert cfg.dynamics_model.regressor._target_ == "pyoperon.sklearn.SymbolicRegressor"
+    assert cfg.dynamics_model.regressor.allowed_symbols == "add,sub,mul,div,constant,variable,sin,exp,abs"
+    assert cfg.overrides.env == "toy_1d" and cfg.algorithm.initial_exploration_steps == 500
+    assert cfg.overrides.cem_population_size == 1000 and cfg.overrides.planning_horizon == 3
+    assert cfg.algorithm.normalize is False  # the ensemble standardises by itself
+
+
+def test_sindy_swaps_only_the_regressor():
+    cfg = plugin_cfg("dynamics_model=sindy")
+    assert cfg.dynamics_model._target_ == "mbrl_symbolic.SymbolicEnsemble"
+    assert cfg.dynamics_model.regressor._target_ == "mbrl_symbolic.regressors.SINDyRegressor"
+    assert "population_size" not in cfg.dynamics_model.regressor
+
+
+def test_mbrl_main_yaml_sees_plugin_groups():
+    cfg = mbrl_main_cfg("dynamics_model=symbolic", "overrides=pets_toy_1d")
+    env, model, agent = build_pets_parts(cfg)
+    assert isinstance(model.model, SymbolicEnsemble)
+    assert model.model.obs_names == ["s"] and model.num_elites == 3
+    assert isinstance(agent.optimizer.optimizer, mbrl.planning.CEMOptimizer)
+
+
+@pytest.mark.parametrize("dynamics_model", ["gaussian_mlp_ensemble", "mlp", "basic_ensemble", "symbolic", "sindy"])
+@pytest.mark.parametrize("action_optimizer, overrides", [
+    ("cem", "pets_cartpole"), ("icem", "pets_icem_cartpole"), ("mppi", "pets_cartpole")])
+def test_stock_pets_groups_instantiate(dynamics_model, action_optimizer, overrides):
+    # Small planning budgets: this checks wiring, not control quality.
+    extra = ["overrides.cem_population_size=40", "overrides.planning_horizon=3", "algorithm.num_particles=35"]
+    if action_optimizer == "mppi":  # pets_cartpole has no MPPI keys
+        extra += ["+overrides.mppi_num_iters=2", "+overrides.mppi_gamma=0.9", "+overrides.mppi_population_size=40",
+                  "+overrides.mppi_sigma=1.0", "+overrides.mppi_beta=0.9"]
+    cfg = mbrl_main_cfg("algorithm=pets", f"overrides={overrides}", f"dynamics_model={dynamics_model}",
+                        f"action_optimizer={action_optimizer}", *extra)
+    env, model, agent = build_pets_parts(cfg)
+    assert agent.optimizer.optimizer.__class__.__name__.lower().startswith(action_optimizer)
+    obs, _ = env.reset(seed=0)
+    action = agent.act(obs)  # plans through the (untrained) model with ModelEnv
+    assert action.shape == env.action_space.shape
+    assert env.action_space.contains(action.astype(env.action_space.dtype))
+
+
+def test_mbpo_agent_instantiates():
+    cfg = mbrl_main_cfg("algorithm=mbpo", "overrides=mbpo_cartpole", "dynamics_model=gaussian_mlp_ensemble")
+    env, *_ = mbrl.util.env.EnvHandler.make_env(cfg)
+    mbrl.planning.complete_agent_cfg(env, cfg.algorithm.agent)
+    agent = hydra.utils.instantiate(cfg.algorithm.agent)
+    assert agent.__class__.__name__ == "SAC"

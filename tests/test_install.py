@@ -1,0 +1,71 @@
+"""The plugin as installed: a non-editable build, its config files, its console script, and the
+one clear error a broken stack gets."""
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import pytest
+
+import mbrl_symbolic
+from mbrl_symbolic import _compat
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_tests_run_against_the_installed_wheel():
+    site = Path(sysconfig.get_paths()["purelib"]).resolve()
+    assert Path(mbrl_symbolic.__file__).resolve().is_relative_to(site)
+    installed = {p.relative_to(site / "mbrl_symbolic" / "conf") for p in (site / "mbrl_symbolic" / "conf").rglob("*.yaml")}
+    shipped = {p.relative_to(REPO / "conf") for p in (REPO / "conf").rglob("*.yaml")}
+    assert shipped and installed == shipped
+
+
+def test_hydra_plugin_is_discoverable():
+    from hydra.core.plugins import Plugins
+    from hydra.plugins.search_path_plugin import SearchPathPlugin
+
+    names = [p.__name__ for p in Plugins.instance().discover(SearchPathPlugin)]
+    assert "MbrlSymbolicSearchPathPlugin" in names
+
+
+def test_console_script_help():
+    exe = shutil.which("mbrl-symbolic", path=str(Path(sys.executable).parent))
+    assert exe is not None
+    out = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "dynamics_model: symbolic" in out.stdout or "dynamics_model" in out.stdout
+
+
+@pytest.mark.parametrize(
+    "dist, version",
+    [("hydra-core", "1.0.3"), ("omegaconf", "2.0.6"), ("gymnasium", "0.26.3"), ("mbrl", "0.1.5")],
+)
+def test_import_names_the_fix_for_a_broken_stack(tmp_path, dist, version):
+    # A distribution metadata folder earlier on sys.path is what importlib.metadata reports,
+    # exactly as if pip had installed that version.
+    meta = tmp_path / f"{dist.replace('-', '_')}-{version}.dist-info"
+    meta.mkdir()
+    (meta / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n")
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", "import mbrl_symbolic"], env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode != 0
+    assert "IncompatibleStackError" in out.stderr
+    assert f"{dist} {version} is installed" in out.stderr
+    assert "pip install --no-deps mbrl==0.2.0" in out.stderr
+
+
+def test_missing_package_is_reported(monkeypatch):
+    real = _compat.metadata.version
+
+    def fake(name):
+        if name == "mbrl":
+            raise _compat.metadata.PackageNotFoundError(name)
+        return real(name)
+
+    monkeypatch.setattr(_compat.metadata, "version", fake)
+    with pytest.raises(_compat.IncompatibleStackError, match="mbrl is not installed"):
+        _compat.check_stack()
