@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 # CPU build by default (it lies on these machines' disk); a CUDA user sets e.g.
-#   make setup TORCH_SPEC="torch==2.13.0 --index-url https://download.pytorch.org/whl/cu126"
+#   make setup TORCH_SPEC="torch==2.13.0 --index-url <PyTorch CUDA wheel index>"
 TORCH_SPEC ?= torch==2.13.0
 PIP := $(PY) -m pip --disable-pip-version-check
 

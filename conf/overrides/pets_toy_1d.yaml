@@ -32,3 +32,6 @@ overrides:
 algorithm:
   # Random transitions collected before the first model update.
   initial_exploration_steps: 500
+  # MBRL-lib sizes the replay buffer to overrides.num_steps otherwise, which would drop most of
+  # the random transitions.
+  dataset_size: 10000

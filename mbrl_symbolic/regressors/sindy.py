@@ -50,7 +50,7 @@ class SINDyRegressor:
         blocks = [self.poly_.transform(X)]
         if self.n_frequencies:
             blocks.append(self.fourier_.transform(X))
-        return np.hstack(blocks)
+        return np.asarray(np.hstack(blocks))  # plain ndarray, not pysindy's AxesArray
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> "SINDyRegressor":
         X = np.asarray(X, dtype=np.float64)
@@ -66,7 +66,7 @@ class SINDyRegressor:
                     terms += [[("sin",)] + arg, [("cos",)] + arg]
         features = self._features(X)
         optimizer = pysindy.STLSQ(threshold=self.threshold, alpha=self.alpha, max_iter=self.max_iter)
-        optimizer.fit(features, y)
+        optimizer.fit(features, y[:, None])
         self.coef_ = np.asarray(optimizer.coef_, dtype=np.float64).reshape(-1)
 
         nodes: List[Node] = []
