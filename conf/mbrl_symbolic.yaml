@@ -19,6 +19,9 @@ experiment: default
 
 root_dir: "./exp"
 hydra:
+  job:
+    # As upstream: pets.train writes into the working directory, which is the run folder.
+    chdir: true
   run:
     dir: ${root_dir}/${algorithm.name}/${experiment}/${overrides.env}/${now:%Y.%m.%d}/${now:%H%M%S}
   sweep:

@@ -1,6 +1,14 @@
-"""OmegaConf resolvers used by the plugin's configs."""
+"""OmegaConf resolvers of the plugin's configs, and up-front checks of a composed run config."""
+from typing import List
+
+import gymnasium as gym
+import omegaconf
 import torch
 from omegaconf import OmegaConf
+
+
+class ConfigError(ValueError):
+    """A run configuration that cannot work; the message names the key and the valid values."""
 
 
 def default_device() -> str:
@@ -11,3 +19,64 @@ def register_resolvers() -> None:
     """``${mbrl_symbolic_default_device:}``: CUDA when available, else the CPU."""
     if not OmegaConf.has_resolver("mbrl_symbolic_default_device"):
         OmegaConf.register_new_resolver("mbrl_symbolic_default_device", default_device)
+
+
+# (key, lowest valid value); keys absent from a config (e.g. CEM keys under MPPI) are skipped.
+_INT_KEYS = [
+    ("seed", 0),
+    ("torch_num_threads", 1),
+    ("overrides.num_steps", 1),
+    ("overrides.trial_length", 1),
+    ("overrides.freq_train_model", 1),
+    ("overrides.model_batch_size", 1),
+    ("overrides.planning_horizon", 1),
+    ("overrides.cem_num_iters", 1),
+    ("overrides.cem_population_size", 1),
+    ("overrides.num_elites", 1),
+    ("overrides.patience", 1),
+    ("overrides.num_epochs_train_model", 1),
+    ("algorithm.initial_exploration_steps", 0),
+    ("algorithm.num_particles", 1),
+    ("algorithm.dataset_size", 1),
+    ("dynamics_model.ensemble_size", 1),
+]
+_RANGE_KEYS = [
+    ("overrides.validation_ratio", lambda v: 0 <= v < 1, "in [0, 1)"),
+    ("overrides.cem_elite_ratio", lambda v: 0 < v <= 1, "in (0, 1]"),
+    ("overrides.cem_alpha", lambda v: 0 <= v <= 1, "in [0, 1]"),
+]
+
+
+def validate(cfg: omegaconf.DictConfig, env: gym.Env) -> None:
+    """Checks a composed config against itself and the environment before any expensive work.
+
+    Raises:
+        ConfigError: listing every problem found, each with its key and the valid values.
+    """
+    problems: List[str] = []
+    for key, low in _INT_KEYS:
+        value = OmegaConf.select(cfg, key, default=None)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < low):
+            problems.append(f"{key}={value!r}: must be an integer >= {low}")
+    for key, valid, text in _RANGE_KEYS:
+        value = OmegaConf.select(cfg, key, default=None)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or not valid(value)):
+            problems.append(f"{key}={value!r}: must be a number {text}")
+    members = OmegaConf.select(cfg, "dynamics_model.ensemble_size", default=None)
+    elites = OmegaConf.select(cfg, "overrides.num_elites", default=None)
+    if isinstance(members, int) and isinstance(elites, int) and elites > members:
+        problems.append(f"overrides.num_elites={elites}: more elites than dynamics_model.ensemble_size={members}")
+    if not isinstance(env.observation_space, gym.spaces.Box) or len(env.observation_space.shape) != 1:
+        problems.append(f"the environment's observation space {env.observation_space} is not a 1-D Box")
+    elif not isinstance(env.action_space, gym.spaces.Box) or len(env.action_space.shape) != 1:
+        problems.append(f"the environment's action space {env.action_space} is not a 1-D Box")
+    else:
+        obs, act = env.observation_space.shape[0], env.action_space.shape[0]
+        learned = bool(OmegaConf.select(cfg, "algorithm.learned_rewards", default=False))
+        for key, want in (("in_size", obs + act), ("out_size", obs + int(learned))):
+            value = OmegaConf.select(cfg, f"dynamics_model.{key}", default=None, throw_on_missing=False)
+            if value is not None and value != want:
+                problems.append(f"dynamics_model.{key}={value}: this environment needs {want} "
+                                f"(or leave it unset and MBRL-lib fills it in)")
+    if problems:
+        raise ConfigError("invalid configuration:\n  - " + "\n  - ".join(problems))

@@ -6,11 +6,11 @@ from pathlib import Path
 from typing import List
 
 import numpy as np
-import pytest
 import torch
+from hypothesis import strategies as st
 
-import mbrl_symbolic
 from mbrl_symbolic.envs import Toy1DEnv
+from mbrl_symbolic.models.expression import ARITY, OPERATORS
 
 # Planning batches in tests are small; one thread keeps the 2-core CI machine predictable.
 torch.set_num_threads(1)
@@ -59,13 +59,18 @@ def run_cli(args: List[str], cwd: Path, timeout: int = 600) -> subprocess.Comple
     )
 
 
-@pytest.fixture
-def tiny_operon():
-    return dict(TINY_OPERON)
-
-
 def results_csv(root: Path) -> List[Path]:
     return sorted(root.rglob("results.csv"))
 
 
-__all__ = ["mbrl_symbolic"]
+@st.composite
+def random_trees(draw, depth=4, n_inputs=3):
+    """Random valid expressions over every operator, as prefix node lists."""
+    if depth == 0 or draw(st.booleans()):
+        if draw(st.booleans()):
+            return [("var", draw(st.integers(0, n_inputs - 1)))]
+        return [("const", draw(st.floats(-5, 5, allow_nan=False)))]
+    op = draw(st.sampled_from(OPERATORS))
+    children = [draw(random_trees(depth=depth - 1, n_inputs=n_inputs)) for _ in range(ARITY[op])]
+    return [(op,)] + [n for c in children for n in c]
+

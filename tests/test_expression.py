@@ -8,7 +8,8 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mbrl_symbolic.models.expression import ARITY, MAX_DEPTH, OPERATORS, Expression, ExpressionError
+from conftest import random_trees
+from mbrl_symbolic.models.expression import MAX_DEPTH, Expression, ExpressionError
 from mbrl_symbolic.regressors import SINDyRegressor, fitted_expression
 from pyoperon.sklearn import SymbolicRegressor
 
@@ -47,18 +48,6 @@ def test_depth_is_bounded():
     nodes = [["sin"]] * (MAX_DEPTH + 1) + [["var", 0]]
     with pytest.raises(ExpressionError, match="deeper than"):
         Expression.from_json(nodes, 1)
-
-
-@st.composite
-def random_trees(draw, depth=4):
-    """Random valid expressions over every operator, as prefix node lists."""
-    if depth == 0 or draw(st.booleans()):
-        if draw(st.booleans()):
-            return [("var", draw(st.integers(0, 2)))]
-        return [("const", draw(st.floats(-5, 5, allow_nan=False)))]
-    op = draw(st.sampled_from(OPERATORS))
-    children = [draw(random_trees(depth=depth - 1)) for _ in range(ARITY[op])]
-    return [(op,)] + [n for c in children for n in c]
 
 
 @settings(max_examples=150, deadline=None)

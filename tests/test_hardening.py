@@ -1,0 +1,215 @@
+"""Faults a researcher meets: bad configuration, bad data, hostile model files, interrupts, and
+reruns that must reproduce."""
+import copy
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from conftest import TINY_OPERON, TINY_OPERON_OVERRIDES, random_trees, run_cli
+from mbrl_symbolic import ModelFileError, SymbolicEnsemble
+from mbrl_symbolic.models.symbolic_ensemble import MODEL_FNAME
+
+FAST_TOY = ["algorithm.initial_exploration_steps=30", "overrides.num_steps=20", "overrides.cem_population_size=60",
+            "overrides.cem_num_iters=3", "overrides.num_epochs_train_model=3", *TINY_OPERON_OVERRIDES]
+
+
+# ---------------------------------------------------------------- configuration errors
+@pytest.mark.parametrize("override, message", [
+    ("dynamics_model.ensemble_size=0", "dynamics_model.ensemble_size=0: must be an integer >= 1"),
+    ("overrides.num_elites=9", "overrides.num_elites=9: more elites than dynamics_model.ensemble_size=7"),
+    ("dynamics_model.regressor.allowed_symbols='add,mul,frobnicate'", "unknown symbol(s) 'frobnicate'"),
+    ("dynamics_model.regressor._target_=no.such.Regressor", "cannot build no.such.Regressor"),
+    ("dynamics_model.regressor._target_=builtins.dict", "has no fit() method"),
+    ("dynamics_model.in_size=5", "dynamics_model.in_size=5: this environment needs 2"),
+    ("dynamics_model.regressor.max_evaluations=-1", "max_evaluations must be a positive integer"),
+    ("overrides.cem_population_size=-3", "overrides.cem_population_size=-3"),
+    ("overrides.validation_ratio=1.5", "validation_ratio=1.5: must be a number in [0, 1)"),
+    ("dynamics_model.propagation_method=ts_inf", "propagation_method='ts_inf'"),
+])
+def test_bad_configuration_exits_with_one_clear_message(tmp_path, override, message):
+    out = run_cli([override], tmp_path)
+    text = out.stdout + out.stderr
+    assert out.returncode == 2, text[-2000:]
+    assert message in text
+    assert "Traceback" not in text
+    assert not list(tmp_path.rglob("replay_buffer.npz"))  # failed before collecting any data
+
+
+# ---------------------------------------------------------------- numerical faults
+def _ensemble(members, in_size=3):
+    ens = SymbolicEnsemble(in_size=in_size, out_size=2, device="cpu", regressor=TINY_OPERON, ensemble_size=2)
+    state = ens.get_extra_state()
+    state["members"] = [[[list(node) for node in tree] for tree in row] for row in members]
+    state["output_low"], state["output_high"], state["output_fallback"] = [-50.0, -50.0], [50.0, 50.0], [0.0, 0.0]
+    ens.set_extra_state(state)
+    return ens
+
+
+special = st.sampled_from([0.0, -0.0, 1e-30, -1e-30, 1e30, -1e30, 88.0, 710.0, -1.0, 1.0, np.pi / 2])
+inputs = st.lists(st.lists(st.one_of(special, st.floats(-1e3, 1e3)), min_size=3, max_size=3), min_size=1, max_size=8)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(random_trees(depth=5), min_size=4, max_size=4), inputs,
+       st.sampled_from([None, "random_model", "fixed_model", "expectation"]))
+def test_no_nan_or_inf_ever_leaves_the_model(trees, rows, method):
+    ens = _ensemble([trees[:2], trees[2:]])
+    ens.set_propagation_method(method)
+    x = torch.tensor(rows, dtype=torch.float32)
+    indices = ens.sample_propagation_indices(len(rows), torch.Generator().manual_seed(0))
+    out = ens.forward(x, rng=torch.Generator().manual_seed(1), propagation_indices=indices)[0]
+    assert torch.isfinite(out).all()
+    assert (out.abs() <= 50.0).all()
+
+
+@pytest.mark.parametrize("scale", [1e-6, 1.0, 1e6])
+def test_extreme_magnitudes_fit_and_predict_finitely(scale):
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (1, 80, 2)) * scale
+    y = np.stack([x[0, :, 1] * 0.5, x[0, :, 0] * x[0, :, 1] / scale], -1)[None]
+    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON, ensemble_size=1)
+    ens.update(torch.tensor(x, dtype=torch.float32), target=torch.tensor(y, dtype=torch.float32))
+    pred = ens.forward(torch.tensor(x[0], dtype=torch.float32), use_propagation=False)[0][0]
+    assert torch.isfinite(pred).all()
+    nmse = ((pred.double() - torch.tensor(y[0])) ** 2).mean(0) / torch.tensor(y[0]).var(0)
+    assert (nmse < 0.05).all(), nmse
+
+
+def test_fewer_transitions_than_members():
+    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON, ensemble_size=7)
+    x = torch.tensor([[0.1, 0.2], [0.3, -0.5], [0.7, 0.1]])
+    y = torch.stack([x[:, 1], x[:, 0] * 2], -1)
+    ens.update(x.expand(7, 3, 2), target=y.expand(7, 3, 2))
+    assert torch.isfinite(ens.forward(torch.randn(9, 2), use_propagation=False)[0]).all()
+
+
+def test_all_rows_non_finite_is_explained():
+    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON, ensemble_size=1)
+    ens.update(torch.full((1, 4, 2), float("nan")), target=torch.zeros(1, 4, 2))
+    with pytest.raises(ValueError, match="no finite training transition"):
+        ens.forward(torch.zeros(2, 2))
+
+
+# ---------------------------------------------------------------- model files
+@pytest.fixture(scope="module")
+def saved_model(tmp_path_factory):
+    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON, ensemble_size=2)
+    x = torch.randn(2, 40, 2)
+    ens.update(x, target=torch.stack([x[..., 1], torch.sin(x[..., 0])], -1))
+    folder = tmp_path_factory.mktemp("model")
+    ens.save(folder)
+    return folder / MODEL_FNAME
+
+
+def _load(text_or_bytes, tmp_path):
+    (tmp_path / MODEL_FNAME).write_bytes(text_or_bytes if isinstance(text_or_bytes, bytes) else text_or_bytes.encode())
+    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON, ensemble_size=2)
+    ens.load(tmp_path)
+    return ens
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.data())
+def test_fuzzed_model_files_load_or_fail_cleanly(saved_model, tmp_path, data):
+    original = saved_model.read_bytes()
+    kind = data.draw(st.sampled_from(["truncate", "flip", "splice"]))
+    if kind == "truncate":
+        blob = original[: data.draw(st.integers(0, len(original) - 1))]
+    elif kind == "flip":
+        blob = bytearray(original)
+        for _ in range(data.draw(st.integers(1, 8))):
+            i = data.draw(st.integers(0, len(blob) - 1))
+            blob[i] = data.draw(st.integers(0, 255))
+        blob = bytes(blob)
+    else:
+        i = data.draw(st.integers(0, len(original)))
+        blob = original[:i] + data.draw(st.binary(max_size=40)) + original[i:]
+    try:
+        ens = _load(blob, tmp_path)
+    except ModelFileError:
+        return
+    out = ens.forward(torch.randn(5, 2), use_propagation=False)[0]  # a file that loads must work
+    assert torch.isfinite(out).all()
+
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=20)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(json_values)
+def test_arbitrary_json_is_refused(tmp_path, value):
+    with pytest.raises(ModelFileError):
+        _load(json.dumps(value), tmp_path)
+
+
+@pytest.mark.parametrize("payload", [
+    "[" * 100_000 + "]" * 100_000,  # deeper than Python's recursion limit
+    '{"format": "mbrl_symbolic.SymbolicEnsemble", "version": 1, "members": "__import__(\'os\').system(\'touch PWNED\')"}',
+])
+def test_hostile_files_run_nothing(tmp_path, payload, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ModelFileError):
+        _load(payload, tmp_path)
+    assert not (tmp_path / "PWNED").exists()
+
+
+def test_expression_naming_import_is_refused(saved_model, tmp_path):
+    doc = json.loads(saved_model.read_text())
+    doc["members"][0][0] = [["__import__"], ["const", 0.0]]
+    with pytest.raises(ModelFileError, match="unknown operator '__import__'"):
+        _load(json.dumps(doc), tmp_path)
+
+
+# ---------------------------------------------------------------- interrupts and reruns
+def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
+    import mbrl.util.common
+    import omegaconf
+
+    # Large enough searches that the second round is still running when the signal arrives.
+    args = [f"root_dir={tmp_path}", "device=cpu", "algorithm.initial_exploration_steps=30", "overrides.num_steps=40",
+            "overrides.cem_population_size=50", "overrides.cem_num_iters=2", "overrides.num_epochs_train_model=2",
+            "dynamics_model.regressor.max_evaluations=200000", "dynamics_model.regressor.population_size=300",
+            "dynamics_model.regressor.n_threads=1"]
+    proc = subprocess.Popen([sys.executable, "-m", "mbrl_symbolic", *args], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and not list(tmp_path.rglob("equations.json")):
+        time.sleep(0.2)
+    assert list(tmp_path.rglob("equations.json")), "first training round never finished"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=120)
+    run_dir = next(tmp_path.rglob("equations.json")).parent
+    cfg = omegaconf.OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    cfg.device = "cpu"
+    model = mbrl.util.common.create_one_dim_tr_model(cfg, (1,), (1,), model_dir=run_dir)
+    assert torch.isfinite(model.model.forward(torch.randn(4, 2), use_propagation=False)[0]).all()
+    buffer = mbrl.util.common.create_replay_buffer(cfg, (1,), (1,), load_dir=run_dir)
+    assert buffer.num_stored >= 30
+    json.loads((run_dir / "equations.json").read_text())
+
+
+def test_same_seed_reproduces_results_and_equations(tmp_path):
+    runs = []
+    for name in ("a", "b"):
+        root = tmp_path / name
+        root.mkdir()
+        out = run_cli(FAST_TOY + ["seed=5"], root)
+        assert out.returncode == 0, out.stderr[-2000:]
+        run_dir = next(root.rglob("results.csv")).parent
+        with open(run_dir / "results.csv") as f:
+            rows = list(csv.reader(f))
+        runs.append((rows, json.loads((run_dir / "equations.json").read_text())))
+    assert runs[0] == runs[1]
