@@ -30,6 +30,9 @@ overrides:
   cem_clipped_normal: true
 
 algorithm:
+  # MBRL-lib's deterministic MLP ensemble needs population x particles to be a multiple of the
+  # elites (3): the stock 20 particles x 1000 would stop MLP-PETS with an error.
+  num_particles: 21
   # Random transitions collected before the first model update.
   initial_exploration_steps: 500
   # MBRL-lib sizes the replay buffer to overrides.num_steps otherwise, which would drop most of

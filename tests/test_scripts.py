@@ -1,0 +1,123 @@
+"""Each experiment script in scripts/ at a tiny, CI-sized configuration: real envs, real Operon and
+MLP training through MBRL-lib's trainer, real planning; checks the shape of what each one writes."""
+import csv
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import List
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+TINY = ["++overrides.symbolic_population_size=60", "++overrides.symbolic_max_evaluations=3000",
+        "++overrides.symbolic_generations=30", "overrides.num_epochs_train_model=3"]
+TINY_CEM = ["overrides.cem_population_size=40", "overrides.cem_num_iters=2", "algorithm.num_particles=6"]  # 240 rows: a multiple of 3 and 5 elites
+
+
+def run_script(name: str, args: List[str], cwd: Path) -> subprocess.CompletedProcess:
+    out = subprocess.run([sys.executable, str(SCRIPTS / name), *args], cwd=cwd, capture_output=True, text=True,
+                         timeout=300, env=dict(os.environ, HYDRA_FULL_ERROR="1"))
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    return out
+
+
+def rows(path: Path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_model_error_writes_rows_per_model_size_seed_and_resumes(tmp_path):
+    args = ["--models", "symbolic", "mlp", "sindy", "--sizes", "10", "25", "--seeds", "0", "--eval-size", "300",
+            "--out", str(tmp_path), "--overrides", *TINY]
+    run_script("model_error.py", args, tmp_path)
+    table = rows(tmp_path / "model_error.csv")
+    assert list(table[0]) == ["model", "size", "seed", "mse", "mse_x", "mse_x_dot", "mse_theta", "mse_theta_dot",
+                              "train_s", "elites"]
+    assert {(r["model"], r["size"]) for r in table} == {(m, s) for m in ("symbolic", "mlp", "sindy") for s in ("10", "25")}
+    for r in table:
+        per_dim = [float(r[k]) for k in ("mse_x", "mse_x_dot", "mse_theta", "mse_theta_dot")]
+        assert math.isclose(float(r["mse"]), sum(per_dim) / 4, rel_tol=1e-6)
+        assert len(r["elites"].split()) == 5  # pets_cartpole's num_elites
+    assert (tmp_path / "model_error.png").stat().st_size > 0
+    run_script("model_error.py", args, tmp_path)  # everything done: nothing is refitted or appended
+    assert len(rows(tmp_path / "model_error.csv")) == 6
+
+
+def test_learning_curve_evaluates_every_few_transitions(tmp_path):
+    run_script("learning_curve.py", [
+        "--models", "symbolic", "mlp", "--seeds", "0", "--initial-random", "5", "--eval-every", "5",
+        "--max-transitions", "10", "--eval-episodes", "2", "--out", str(tmp_path),
+        "--overrides", *TINY, *TINY_CEM, "overrides.trial_length=8", "overrides.planning_horizon=4"], tmp_path)
+    table = rows(tmp_path / "learning_curve.csv")
+    assert list(table[0]) == ["model", "seed", "transitions", "episode", "episode_return", "episode_length",
+                              "train_s", "eval_s"]
+    assert sorted((r["model"], r["transitions"], r["episode"]) for r in table) == sorted(
+        (m, n, e) for m in ("symbolic", "mlp") for n in ("5", "10") for e in ("0", "1"))
+    for r in table:  # cartpole pays 1 per step, so the return is the episode length
+        assert 1 <= int(r["episode_length"]) <= 8 and float(r["episode_return"]) == int(r["episode_length"])
+    assert (tmp_path / "learning_curve.png").stat().st_size > 0
+
+
+def test_toy_mdp_reports_fraction_of_the_exact_optimum(tmp_path):
+    run_script("toy_mdp.py", [
+        "--models", "symbolic", "mlp", "--random-transitions", "20", "--seeds", "0", "--eval-episodes", "2",
+        "--grid-step", "0.01", "--out", str(tmp_path), "--overrides", *TINY, *TINY_CEM], tmp_path)
+    table = rows(tmp_path / "toy_mdp.csv")
+    assert len(table) == 4 and {r["model"] for r in table} == {"symbolic", "mlp"}
+    # From s0 in [-1, 1] the integer policy earns sum_k exp(k/3); |s_k| <= k + 1 bounds any policy.
+    lower = sum(math.exp(k / 3) for k in range(1, 11))
+    upper = sum(math.exp((k + 1) / 3) for k in range(1, 11))
+    for r in table:
+        assert lower - 0.1 <= float(r["optimal_return"]) <= upper
+        assert math.isclose(float(r["fraction_of_optimal"]), float(r["episode_return"]) / float(r["optimal_return"]))
+    assert len(list((tmp_path / "curves").glob("*.json"))) == 2
+    assert (tmp_path / "toy_mdp.png").stat().st_size > 0
+
+
+def test_toy_reward_budget_prints_and_writes_each_budget(tmp_path):
+    run_script("toy_reward_budget.py", [
+        "--transitions", "50", "--seeds", "0", "1", "--n-threads", "1", "--out", str(tmp_path), "--budgets",
+        '[{"population_size": 50, "max_evaluations": 2000}, {"population_size": 80, "max_evaluations": 3000}]'],
+        tmp_path)
+    table = rows(tmp_path / "budgets.csv")
+    assert [(r["budget"], r["seed"]) for r in table] == [("0", "0"), ("0", "1"), ("1", "0"), ("1", "1")]
+    assert all(float(r["nmse_train"]) >= 0 and r["reward_eq"] for r in table)
+
+
+def test_joblib_sweep_then_aggregate(tmp_path):
+    # The console entry point as a user runs it; -m must come before the overrides.
+    out = subprocess.run(
+        [sys.executable, "-m", "mbrl_symbolic", "-m", f"root_dir={tmp_path}", "device=cpu", "hydra/launcher=local",
+         "dynamics_model=symbolic,mlp", "seed=0,1", "overrides=pets_cartpole", "overrides.trial_length=6",
+         "overrides.num_steps=12", "overrides.planning_horizon=4", *TINY, *TINY_CEM],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300, env=dict(os.environ, HYDRA_FULL_ERROR="1"))
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    sweep = {p.parent.parent for p in tmp_path.rglob("results.csv")}
+    assert len(sweep) == 1
+    sweep_dir = sweep.pop()
+    run_script("aggregate.py", [str(sweep_dir), "--threshold", "6"], tmp_path)
+    summary = rows(sweep_dir / "sweep_summary.csv")
+    assert [r["group"] for r in summary] == ["dynamics_model=mlp", "dynamics_model=symbolic"]
+    assert all(r["seeds"] == "2" for r in summary)
+    assert len(rows(sweep_dir / "sweep_jobs.csv")) == 4
+    assert (sweep_dir / "sweep.png").stat().st_size > 0 and (sweep_dir / "sweep_summary.md").exists()
+
+
+@pytest.mark.parametrize("launcher, plugin", [("slurm", "hydra_plugins.hydra_submitit_launcher"),
+                                              ("ray_local", "hydra_plugins.hydra_ray_launcher")])
+def test_cluster_launcher_configs_compose(launcher, plugin):
+    pytest.importorskip(plugin, reason=f"install the optional extra to use hydra/launcher={launcher}")
+    from hydra import compose, initialize
+
+    from mbrl_symbolic.config import register_resolvers
+
+    register_resolvers()
+    with initialize(version_base="1.1", config_path=None):
+        cfg = compose("mbrl_symbolic", overrides=[f"hydra/launcher={launcher}"], return_hydra_config=True)
+    launcher_cfg = cfg.hydra.launcher
+    if launcher == "slurm":  # the plugin's values on top of submitit's own defaults
+        assert "SlurmLauncher" in launcher_cfg._target_ and launcher_cfg.cpus_per_task == 4
+    else:
+        assert "RayLauncher" in launcher_cfg._target_ and launcher_cfg.ray.remote.num_cpus == 1
