@@ -21,6 +21,10 @@ dynamics_model:
   obs_names: ${oc.select:overrides.obs_names,null}
   act_names: ${oc.select:overrides.act_names,null}
   output_clip_margin: 10.0
+  # Wall-clock seconds one training round (all members and outputs) may take; each fit's
+  # max_time comes from what is left of it. A safety net far above a normal round (about 15 s for
+  # CartPole at 200 transitions); null for no limit.
+  fit_time_limit: ${oc.select:overrides.symbolic_fit_time_limit,900}
 
 # The ensemble standardises inputs itself and folds that back into its equations, which are
 # therefore in the environment's raw variables; the wrapper must not normalise a second time.

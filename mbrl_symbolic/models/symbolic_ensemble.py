@@ -6,7 +6,8 @@ import math
 import os
 import pathlib
 import time
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+import warnings
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import hydra
 import numpy as np
@@ -80,6 +81,13 @@ class SymbolicEnsemble(Ensemble):
         obs_names, act_names (list of str, optional): variable names used in equations.
         output_clip_margin (float): width of the clip band around the training targets, in units
             of their range. Defaults to 10.
+        fit_time_limit (float, optional): wall-clock seconds one training round (all members and
+            outputs) may take. Each fit's ``max_time`` is the remaining round budget shared among
+            the remaining fits (rounded down to Operon's whole seconds, never above the
+            regressor's own ``max_time``), so a round ends within about one generation per
+            remaining fit of its limit. A fit that the limit stops depends on the machine's
+            speed, so rounds it binds are not reproducible; such fits are counted and logged.
+            ``None`` (the default) leaves the regressor's own budgets alone.
         deterministic (bool): must stay ``True``: the members are deterministic expressions.
     """
 
@@ -99,6 +107,7 @@ class SymbolicEnsemble(Ensemble):
         obs_names: Optional[Sequence[str]] = None,
         act_names: Optional[Sequence[str]] = None,
         output_clip_margin: float = 10.0,
+        fit_time_limit: Optional[float] = None,
         deterministic: bool = True,
     ):
         _check_int("dynamics_model.ensemble_size", ensemble_size, 1)
@@ -120,6 +129,14 @@ class SymbolicEnsemble(Ensemble):
             raise ValueError("SymbolicEnsemble members are deterministic; set deterministic=true.")
         if not (isinstance(output_clip_margin, (int, float)) and output_clip_margin > 0):
             raise ValueError(f"dynamics_model.output_clip_margin must be > 0, got {output_clip_margin!r}.")
+        if fit_time_limit is not None and (
+            isinstance(fit_time_limit, bool) or not isinstance(fit_time_limit, (int, float))
+            or not math.isfinite(fit_time_limit) or fit_time_limit <= 0
+        ):
+            raise ValueError(
+                f"dynamics_model.fit_time_limit must be a positive number of seconds per training "
+                f"round, or null for no limit; got {fit_time_limit!r}."
+            )
         obs_size = out_size - int(learned_rewards)
         if not 1 <= obs_size < in_size:
             raise ValueError(
@@ -131,12 +148,19 @@ class SymbolicEnsemble(Ensemble):
         self.in_size = in_size
         self.out_size = out_size
         self.obs_size = obs_size
-        self.regressor_cfg = _check_regressor(regressor)
+        self.regressor_cfg, time_boundable = _check_regressor(regressor)
+        if fit_time_limit is not None and not time_boundable:
+            # Such regressors (e.g. the SINDy adapter) are bounded by their own iteration limits.
+            log.warning("dynamics_model.fit_time_limit=%s is not applied: %s has no max_time parameter",
+                        fit_time_limit, self.regressor_cfg._target_)
+            fit_time_limit = None
         self.seed = 0 if seed is None else int(seed)
         self.target_is_delta = bool(target_is_delta)
         self.learned_rewards = bool(learned_rewards)
         self.no_delta_list = [int(i) for i in (no_delta_list or [])]
         self.output_clip_margin = float(output_clip_margin)
+        self.fit_time_limit = None if fit_time_limit is None else float(fit_time_limit)
+        self.time_bound_fits = 0
         self.obs_names = _names("obs_names", obs_names, obs_size, "obs")
         self.act_names = _names("act_names", act_names, in_size - obs_size, "act")
 
@@ -166,12 +190,37 @@ class SymbolicEnsemble(Ensemble):
                 row.append(expr.compile(offset))
                 values += expr.constants
                 offset += len(expr.constants)
-            programs.append(row)
+            programs.append(_stacked(row))
         values = values if constants is None else constants
         # Resizing .data keeps the Parameter object, which the trainer's optimizer holds.
         self.constants.data = torch.tensor(values, dtype=torch.float64, device=self.device)
         self._structure = members
         self._programs = programs
+        self._traced: Dict[Tuple[int, torch.device, torch.dtype], Callable] = {}
+
+    def _member_fn(self, member: int, x: torch.Tensor) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+        """Member ``member``'s outputs as one TorchScript graph, traced on first use per device and
+        dtype: it runs the same torch ops as the closures, without their per-node Python calls
+        (about twice as fast for the planner's batches on CPU)."""
+        key = (member, x.device, x.dtype)
+        fn = self._traced.get(key)
+        if fn is None:
+            example = (torch.zeros(2, self.in_size, dtype=x.dtype, device=x.device),
+                       self.constants.detach().to(x.device, x.dtype))
+            with warnings.catch_warnings():
+                # torch 2.13 marks jit.trace deprecated; it still is the fastest CPU path here.
+                warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                warnings.simplefilter("ignore", DeprecationWarning)
+                fn = torch.jit.trace(self._programs[member], example, check_trace=False)
+            self._traced[key] = fn
+        return fn
+
+    def __getstate__(self) -> Dict[str, Any]:
+        # Traced graphs do not pickle or deep-copy; they are rebuilt on first use.
+        state = super().__getstate__() if hasattr(super(), "__getstate__") else self.__dict__.copy()
+        state = dict(state)
+        state["_traced"] = {}
+        return state
 
     def expressions(self) -> List[List[Expression]]:
         """The current ``[member][output]`` expressions, with the current constant values."""
@@ -236,7 +285,8 @@ class SymbolicEnsemble(Ensemble):
     def _fit(self, data: List[Tuple[np.ndarray, np.ndarray]]):
         """One regression per (member, output) on that member's rows."""
         start = time.perf_counter()
-        members, dropped = [], 0
+        deadline = None if self.fit_time_limit is None else start + self.fit_time_limit
+        members, dropped, time_bound = [], 0, 0
         for m, (x, y) in enumerate(data):
             finite = np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1)
             dropped += int((~finite).sum())
@@ -246,7 +296,22 @@ class SymbolicEnsemble(Ensemble):
                     f"member {m} has no finite training transition: every row holds NaN or inf; "
                     "check the environment's observations and rewards."
                 )
-            members.append([self._fit_one(x, y[:, o], m, o) for o in range(self.out_size)])
+            row = []
+            for o in range(self.out_size):
+                max_time = None
+                if deadline is not None:
+                    remaining_fits = (self.num_members - m) * self.out_size - o
+                    max_time = max(0, math.floor((deadline - time.perf_counter()) / remaining_fits))
+                expr, bound = self._fit_one(x, y[:, o], m, o, max_time)
+                row.append(expr)
+                time_bound += bound
+            members.append(row)
+        if time_bound:
+            log.warning(
+                "%d of %d fits stopped at their share of dynamics_model.fit_time_limit=%g s; "
+                "their results depend on this machine's speed", time_bound,
+                self.num_members * self.out_size, self.fit_time_limit)
+        self.time_bound_fits += time_bound
         if dropped:
             log.warning("dropped %d training rows with NaN or inf (all members together)", dropped)
         self.dropped_rows += dropped
@@ -267,28 +332,39 @@ class SymbolicEnsemble(Ensemble):
         )
         self.nonfinite_outputs.zero_()
 
-    def _fit_one(self, x: np.ndarray, t: np.ndarray, member: int, output: int) -> Expression:
+    def _fit_one(
+        self, x: np.ndarray, t: np.ndarray, member: int, output: int, max_time: Optional[int] = None,
+    ) -> Tuple[Expression, bool]:
+        """One search; returns the expression and whether the round's time limit stopped it."""
         t_mean, t_std = float(t.mean()), float(t.std())
         if len(t) < 2 or t_std <= 1e-12 * max(1.0, abs(t_mean)):
             log.info("member %d output %d: constant target (%d rows), no search needed", member, output, len(t))
-            return Expression.constant(t_mean, self.in_size)
+            return Expression.constant(t_mean, self.in_size), False
         x_mean, x_std = x.mean(axis=0), x.std(axis=0)
         x_std = np.where(x_std > 1e-12, x_std, 1.0)
         seed = np.random.SeedSequence([self.seed, member, output, self.fit_rounds]).generate_state(1)[0]
-        estimator = hydra.utils.instantiate(self.regressor_cfg, random_state=int(seed))
+        overrides: Dict[str, Any] = {"random_state": int(seed)}
+        own_limit = self.regressor_cfg.get("max_time")
+        if max_time is not None and (own_limit is None or max_time < own_limit):
+            overrides["max_time"] = max_time
+        estimator = hydra.utils.instantiate(self.regressor_cfg, **overrides)
+        fit_start = time.perf_counter()
         estimator.fit((x - x_mean) / x_std, (t - t_mean) / t_std)
+        bound = "max_time" in overrides and time.perf_counter() - fit_start >= overrides["max_time"]
         standardise = [
             Expression((("mul",), ("const", 1.0 / s), ("sub",), ("var", j), ("const", float(mu))), self.in_size)
             for j, (mu, s) in enumerate(zip(x_mean, x_std))
         ]
         expr = fitted_expression(estimator, self.in_size)
-        return expr.substitute_inputs(standardise).affine(t_std, t_mean)
+        return expr.substitute_inputs(standardise).affine(t_std, t_mean), bound
 
     # ------------------------------------------------------------------ prediction
     def _evaluate(self, member: int, x: torch.Tensor) -> torch.Tensor:
         """Member ``member`` on rows ``x`` (B, in_size), guarded: (B, out_size)."""
-        c = self.constants.to(x.dtype)
-        y = torch.stack([f(x, c) for f in self._programs[member]], dim=-1)
+        return self._guard(self._member_fn(member, x)(x, self.constants.to(x.dtype)))
+
+    def _guard(self, y: torch.Tensor) -> torch.Tensor:
+        """Non-finite values -> training mean (counted), then the clip band."""
         bad = ~torch.isfinite(y)
         self.nonfinite_outputs += bad.sum()
         y = torch.where(bad, self.output_fallback.to(y.dtype), y)
@@ -321,12 +397,15 @@ class SymbolicEnsemble(Ensemble):
             raise ValueError("propagation_method='fixed_model' needs the propagation_indices of reset_1d().")
         if propagation_indices.shape != (x.shape[0],):
             raise ValueError(f"propagation_indices must have shape ({x.shape[0]},), got {tuple(propagation_indices.shape)}.")
+        # Each row comes from one member and the guard is per element, so one guard serves all.
+        c = self.constants.to(x.dtype)
         out = x.new_zeros(x.shape[0], self.out_size)
         for k, member in enumerate(self.elite_models):
             rows = (propagation_indices == k).nonzero().squeeze(1)
             if rows.numel():
-                out = out.index_copy(0, rows, self._evaluate(member, x[rows]))
-        return out, None
+                x_k = x[rows]
+                out = out.index_copy(0, rows, self._member_fn(member, x_k)(x_k, c))
+        return self._guard(out), None
 
     def sample_propagation_indices(self, batch_size: int, rng: Optional[torch.Generator] = None) -> torch.Tensor:
         """One elite position (an index into ``elite_models``) per row, shape (batch_size,)."""
@@ -411,7 +490,7 @@ class SymbolicEnsemble(Ensemble):
             self.set_extra_state(state)
         except ModelFileError:
             raise
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError, ValueError, KeyError, TypeError) as e:
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, RecursionError) as e:
             raise ModelFileError(f"cannot load symbolic model from {path}: {e}") from e
 
     # ------------------------------------------------------------------ equations
@@ -467,8 +546,9 @@ def _names(key: str, names: Optional[Sequence[str]], size: int, default: str) ->
     return names
 
 
-def _check_regressor(cfg: RegressorCfg) -> omegaconf.DictConfig:
-    """Fails early, before any fit, on a regressor node that cannot work."""
+def _check_regressor(cfg: RegressorCfg) -> Tuple[omegaconf.DictConfig, bool]:
+    """Fails early, before any fit, on a regressor node that cannot work. Returns the node and
+    whether the regressor takes a ``max_time`` (seconds) budget."""
     cfg = omegaconf.OmegaConf.create(cfg if isinstance(cfg, dict) else omegaconf.OmegaConf.to_container(cfg))
     target = cfg.get("_target_")
     if not target:
@@ -496,7 +576,12 @@ def _check_regressor(cfg: RegressorCfg) -> omegaconf.DictConfig:
             value = getattr(estimator, key)
             if value is not None and (not isinstance(value, int) or value < 0):
                 raise ValueError(f"dynamics_model.regressor.{key} must be a non-negative integer, got {value!r}.")
-    return cfg
+    return cfg, "max_time" in getattr(estimator, "get_params", dict)()
+
+
+def _stacked(programs: List[Callable[[torch.Tensor, torch.Tensor], torch.Tensor]]):
+    """One member's output closures as one function of ``(x, c)``, shape (B, out_size)."""
+    return lambda x, c: torch.stack([f(x, c) for f in programs], dim=-1)
 
 
 def _canonical_rows(x: np.ndarray, y: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
