@@ -67,6 +67,20 @@ def plot(csv_file: pathlib.Path, png: pathlib.Path) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(png)
+    # Median over seeds of each seed's mean evaluation return, and how many seeds scored 200 on
+    # every evaluation episode.
+    lines = ["| model | transitions | median return | min-max over seeds | seeds with all episodes at 200 |",
+             "| --- | --- | --- | --- | --- |"]
+    for model in sorted({r["model"] for r in rows}):
+        for n in sorted({int(r["transitions"]) for r in rows if r["model"] == model}):
+            sel = [r for r in rows if r["model"] == model and int(r["transitions"]) == n]
+            seeds = sorted({r["seed"] for r in sel})
+            means = [np.mean([float(r["episode_return"]) for r in sel if r["seed"] == s]) for s in seeds]
+            solved = sum(all(float(r["episode_return"]) >= 200 for r in sel if r["seed"] == s) for s in seeds)
+            lines.append(f"| {model} | {n} | {np.median(means):.1f} | {min(means):.1f}-{max(means):.1f} | "
+                         f"{solved}/{len(seeds)} |")
+    (png.parent / "learning_curve_summary.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
     print(f"wrote {png}")
 
 

@@ -32,6 +32,8 @@ parser.add_argument("--overrides", nargs="*", default=[
     # symbolic model fits once per round whatever the epochs say.
     "overrides.num_epochs_train_model=2000", "overrides.patience=25", "overrides.validation_ratio=0.1",
 ], help="extra Hydra overrides for every model")
+parser.add_argument("--label", default=None,
+                    help="name written in the model column instead of the model's (e.g. for a budget variant)")
 parser.add_argument("--torch-threads", type=int, default=1)
 parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/model_error"))
 parser.add_argument("--plot-only", action="store_true")
@@ -60,9 +62,23 @@ def plot(csv_file: pathlib.Path, png: pathlib.Path) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(png)
+    # The same numbers as a markdown table: median [min, max] over seeds, per model and size.
+    models = sorted({r["model"] for r in rows})
+    sizes = sorted({int(r["size"]) for r in rows})
+    lines = ["| transitions | " + " | ".join(models) + " |", "| --- |" + " --- |" * len(models)]
+    for size in sizes:
+        cells = []
+        for model in models:
+            v = [float(r["mse"]) for r in rows if r["model"] == model and int(r["size"]) == size]
+            cells.append(f"{np.median(v):.2e} [{min(v):.1e}, {max(v):.1e}] (n={len(v)})" if v else "-")
+        lines.append(f"| {size} | " + " | ".join(cells) + " |")
+    (png.parent / "model_error_summary.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
     print(f"wrote {png}")
 
 
+if args.label and len(args.models) != 1:
+    parser.error("--label names one model; pass exactly one --models entry with it")
 if args.plot_only:
     plot(csv_path, args.out / "model_error.png")
     raise SystemExit(0)
@@ -89,9 +105,10 @@ for model_name in args.models:
     cfg = _common.compose(["overrides=pets_cartpole", f"dynamics_model={model_name}", "device=cpu", *args.overrides])
     if "regressor" in cfg.dynamics_model and "n_threads" in cfg.dynamics_model.regressor:
         print(f"{model_name}: Operon n_threads {cfg.dynamics_model.regressor.n_threads}")
+    label = args.label or model_name
     for seed in args.seeds:
         for size in args.sizes:
-            if (model_name, size, seed) in done:
+            if (label, size, seed) in done:
                 continue
             cfg.seed = seed
             np.random.seed(seed)
@@ -105,7 +122,7 @@ for model_name in args.models:
             score, _ = model.eval_score(eval_batch)  # (E, B, out): squared error per member
             elites = list(model.model.elite_models) if model.model.elite_models else list(range(len(model)))
             per_dim = score[elites].mean(dim=(0, 1)).double().cpu().numpy()
-            row = {"model": model_name, "size": size, "seed": seed, "mse": float(per_dim.mean()),
+            row = {"model": label, "size": size, "seed": seed, "mse": float(per_dim.mean()),
                    **{f"mse_{n}": float(v) for n, v in zip(OBS_NAMES, per_dim)},
                    "train_s": round(train_s, 2), "elites": " ".join(map(str, elites))}
             _common.append_rows(csv_path, [row], FIELDS)

@@ -104,8 +104,24 @@ def plot(out: pathlib.Path, png: pathlib.Path, seed: int) -> None:
     print(f"wrote {png}")
 
 
+def summarise(csv_file: pathlib.Path, md: pathlib.Path) -> None:
+    """Fraction of the optimal return per model and data size: median and range over all episodes."""
+    rows = _common.read_rows(csv_file)
+    lines = ["| model | random transitions | seeds | median fraction of optimal | min-max (all episodes) |",
+             "| --- | --- | --- | --- | --- |"]
+    for model in sorted({r["model"] for r in rows}):
+        for n in sorted({int(r["random_transitions"]) for r in rows if r["model"] == model}, reverse=True):
+            sel = [r for r in rows if r["model"] == model and int(r["random_transitions"]) == n]
+            frac = [float(r["fraction_of_optimal"]) for r in sel]
+            lines.append(f"| {model} | {n} | {len({r['seed'] for r in sel})} | {np.median(frac):.3f} | "
+                         f"{min(frac):.3f} to {max(frac):.3f} |")
+    md.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
 if args.plot_only:
     plot(args.out, args.out / "toy_mdp.png", seed=0)
+    summarise(csv_path, args.out / "toy_mdp_summary.md")
     raise SystemExit(0)
 
 _common.set_threads(args.torch_threads)
@@ -169,3 +185,4 @@ for model_name in args.models:
             }))
             _common.append_rows(csv_path, rows, FIELDS)
 plot(args.out, args.out / "toy_mdp.png", seed=0)
+summarise(csv_path, args.out / "toy_mdp_summary.md")

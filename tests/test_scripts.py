@@ -41,6 +41,7 @@ def test_model_error_writes_rows_per_model_size_seed_and_resumes(tmp_path):
         assert math.isclose(float(r["mse"]), sum(per_dim) / 4, rel_tol=1e-6)
         assert len(r["elites"].split()) == 5  # pets_cartpole's num_elites
     assert (tmp_path / "model_error.png").stat().st_size > 0
+    assert len((tmp_path / "model_error_summary.md").read_text().splitlines()) == 2 + 2  # header + 2 sizes
     run_script("model_error.py", args, tmp_path)  # everything done: nothing is refitted or appended
     assert len(rows(tmp_path / "model_error.csv")) == 6
 
@@ -58,6 +59,7 @@ def test_learning_curve_evaluates_every_few_transitions(tmp_path):
     for r in table:  # cartpole pays 1 per step, so the return is the episode length
         assert 1 <= int(r["episode_length"]) <= 8 and float(r["episode_return"]) == int(r["episode_length"])
     assert (tmp_path / "learning_curve.png").stat().st_size > 0
+    assert len((tmp_path / "learning_curve_summary.md").read_text().splitlines()) == 2 + 4  # 2 models x 2 points
 
 
 def test_toy_mdp_reports_fraction_of_the_exact_optimum(tmp_path):
@@ -74,6 +76,7 @@ def test_toy_mdp_reports_fraction_of_the_exact_optimum(tmp_path):
         assert math.isclose(float(r["fraction_of_optimal"]), float(r["episode_return"]) / float(r["optimal_return"]))
     assert len(list((tmp_path / "curves").glob("*.json"))) == 2
     assert (tmp_path / "toy_mdp.png").stat().st_size > 0
+    assert len((tmp_path / "toy_mdp_summary.md").read_text().splitlines()) == 2 + 2
 
 
 def test_toy_reward_budget_prints_and_writes_each_budget(tmp_path):
