@@ -67,3 +67,15 @@ def test_symbolic_pets_on_cartpole(tmp_path):
 def test_stock_gaussian_mlp_pets_on_cartpole(tmp_path):
     _check(run_cli(["dynamics_model=gaussian_mlp_ensemble", *SMALL_CARTPOLE], tmp_path))
     _rows(tmp_path)
+
+
+@pytest.mark.parametrize("dynamics_model", ["gaussian_mlp_ensemble", "symbolic"])
+def test_mbpo_on_cartpole(tmp_path, dynamics_model):
+    args = ["algorithm=mbpo", "overrides=mbpo_cartpole", f"dynamics_model={dynamics_model}",
+            "overrides.num_steps=200", "overrides.epoch_length=100", "algorithm.initial_exploration_steps=100",
+            "overrides.num_sac_updates_per_step=1", "overrides.effective_model_rollouts_per_step=20",
+            "overrides.freq_train_model=100", *TINY_OPERON_OVERRIDES]
+    if dynamics_model != "symbolic":
+        args = [a for a in args if not a.startswith("dynamics_model.regressor")]
+    _check(run_cli(args, tmp_path))
+    _rows(tmp_path)
