@@ -49,7 +49,7 @@ from mbrl_symbolic.config import register_resolvers
 def parse_args() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out-dir", default="/tmp/mbrl_symbolic_bench", help="bench.json and run folders go here")
-    p.add_argument("--parts", default="train,plan,throughput", help="comma list of train,plan,throughput,pets")
+    p.add_argument("--parts", default="train,plan,throughput", help="comma list of train,plan,throughput,pets (table: only print bench.json's table)")
     p.add_argument("--models", default="symbolic,mlp", help="dynamics_model options to compare")
     p.add_argument("--sizes", default="200,1000,5000", help="training transitions per round")
     p.add_argument("--n-test", type=int, default=5000, help="held-out transitions for NMSE")
@@ -123,7 +123,7 @@ def nmse(model: mbrl.models.OneDTransitionRewardModel, batch) -> Dict[str, List[
     """Per-dimension NMSE of every member on held-out transitions (squared error / target var)."""
     with torch.no_grad():
         score, _ = model.eval_score(batch)  # (E, B, out), MBRL-lib's own scoring
-        _, target = model._process_batch(batch)
+        _, target = model._process_batch(batch)  # the wrapper's own (input, target) split
     var = target.var(dim=0, unbiased=False).to(score.dtype)
     per_member = (score.mean(dim=1) / var).cpu().numpy()  # (E, out)
     elites = list(getattr(model.model, "elite_models", None) or range(len(per_member)))
@@ -262,7 +262,8 @@ def table() -> str:
     for b in sorted({int(k) for m in models for k in data.get("throughput", {}).get(m, {})}):
         row(f"ModelEnv.step rows/s, B={b}", get("throughput", "symbolic", str(b)), get("throughput", "mlp", str(b)),
             lambda v: f"{v:.3g}")
-    row(f"stock PETS, {get('pets', 'symbolic', 'steps') or get('pets', 'mlp', 'steps')} steps, total wall (s)",
+    row(f"stock PETS, {get('pets', 'symbolic', 'steps') or get('pets', 'mlp', 'steps') or args.pets_steps} steps, "
+        "total wall (s)",
         get("pets", "symbolic", "wall_s"), get("pets", "mlp", "wall_s"), lambda v: f"{v:.1f}")
     for m in models:
         if get("pets", m, "episode_rewards"):
