@@ -1,13 +1,13 @@
-"""One table and one plot from a Hydra sweep folder of stock PETS runs (`mbrl-symbolic -m ...`).
+"""One table and one plot from Hydra sweep folders of stock PETS runs (`mbrl-symbolic -m ...`).
 
-Finds every `results.csv` under the sweep folder, reads the job's overrides from its
-`.hydra/overrides.yaml`, and groups jobs by their overrides without `seed`. Per job: episodes, env
-steps, best episode reward and the env step at whose end an episode first reached `--threshold`;
-per group: the median and range of those over seeds. Writes `<out>/sweep_jobs.csv`,
+Finds every `results.csv` under the sweep folders, reads each job's overrides from its
+`.hydra/overrides.yaml`, and groups jobs by the overrides that differ between jobs, `seed` aside.
+Per job: episodes, env steps, first and best episode reward, and the env step at whose end an
+episode first reached `--threshold`; per group: medians and ranges of those over seeds. Writes `<out>/sweep_jobs.csv`,
 `<out>/sweep_summary.csv`, `<out>/sweep_summary.md` and `<out>/sweep.png` (episode reward against
 env steps, one colour per group, one line per seed).
 
-    .venv/bin/python scripts/aggregate.py exp/pets/default/cartpole_continuous/2026.12.13/101500
+    .venv/bin/python scripts/aggregate.py exp/pets/default/cartpole_continuous/2026.12.13/101500 [more folders]
 """
 import argparse
 import csv
@@ -19,21 +19,25 @@ from typing import Dict, List
 import yaml
 
 parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-parser.add_argument("sweep_dir", type=pathlib.Path, help="a Hydra multirun folder (holds 0/, 1/, ...)")
+parser.add_argument("sweep_dirs", type=pathlib.Path, nargs="+",
+                    help="one or more Hydra multirun folders (each holds 0/, 1/, ...); their jobs form one table")
 parser.add_argument("--threshold", type=float, default=200.0, help="episode reward that counts as solved")
-parser.add_argument("--out", type=pathlib.Path, default=None, help="defaults to the sweep folder")
+parser.add_argument("--out", type=pathlib.Path, default=None, help="defaults to the first sweep folder")
 args = parser.parse_args()
-out = args.out or args.sweep_dir
+out = args.out or args.sweep_dirs[0]
 
-files = sorted(args.sweep_dir.rglob("results.csv"))
-if not files:
-    raise SystemExit(f"no results.csv under {args.sweep_dir}; pass the folder a `mbrl-symbolic -m ...` run printed.")
+files = []
+for sweep_dir in args.sweep_dirs:
+    found = sorted(sweep_dir.rglob("results.csv"))
+    if not found:
+        raise SystemExit(f"no results.csv under {sweep_dir}; pass the folder a `mbrl-symbolic -m ...` run printed.")
+    files += found
 
 jobs: List[Dict] = []
 for path in files:
     overrides_file = path.parent / ".hydra" / "overrides.yaml"
     if not overrides_file.exists():
-        raise SystemExit(f"{path} has no .hydra/overrides.yaml next to it: is {args.sweep_dir} a Hydra run folder?")
+        raise SystemExit(f"{path} has no .hydra/overrides.yaml next to it: is its folder a Hydra run folder?")
     overrides = dict(o.lstrip("+").split("=", 1) for o in yaml.safe_load(overrides_file.read_text()) or [])
     with open(path, newline="") as f:
         rows = [(float(r["env_step"]), float(r["episode_reward"])) for r in csv.DictReader(f)]
@@ -42,6 +46,7 @@ for path in files:
         "overrides": overrides,
         "seed": overrides.get("seed", "default"), "episodes": len(rows),
         "env_steps": int(rows[-1][0]) if rows else 0,
+        "first_reward": rows[0][1] if rows else math.nan,
         "best_reward": max((r for _, r in rows), default=math.nan),
         "last_reward": rows[-1][1] if rows else math.nan,
         "first_solved_step": int(solved[0]) if solved else "",
@@ -54,10 +59,10 @@ swept = [k for k in keys if k != "seed" and len({j["overrides"].get(k) for j in 
 shared = " ".join(f"{k}={jobs[0]['overrides'][k]}" for k in keys
                   if k not in swept and k != "seed" and all(k in j["overrides"] for j in jobs))
 for job in jobs:
-    job["group"] = " ".join(f"{k}={job['overrides'].get(k, '-')}" for k in swept) or "(one group)"
+    job["group"] = " ".join(f"{k}={job['overrides'].get(k, '-')}" for k in swept) or "(all jobs)"
 
 out.mkdir(parents=True, exist_ok=True)
-job_fields = ["group", "seed", "episodes", "env_steps", "best_reward", "last_reward", "first_solved_step", "dir"]
+job_fields = ["group", "seed", "episodes", "env_steps", "first_reward", "best_reward", "last_reward", "first_solved_step", "dir"]
 with open(out / "sweep_jobs.csv", "w", newline="") as f:
     writer = csv.DictWriter(f, fieldnames=job_fields, extrasaction="ignore")
     writer.writeheader()
@@ -69,7 +74,9 @@ for group in sorted({j["group"] for j in jobs}):
     best = [j["best_reward"] for j in members]
     solved = [j["first_solved_step"] for j in members if j["first_solved_step"] != ""]
     summary.append({
-        "group": group, "seeds": len(members), "median_best_reward": statistics.median(best),
+        "group": group, "seeds": len(members),
+        "median_first_reward": statistics.median([j["first_reward"] for j in members]),
+        "median_best_reward": statistics.median(best),
         "min_best_reward": min(best), "max_best_reward": max(best),
         "solved_seeds": len(solved),
         # Unsolved seeds count as infinitely late, so the median is honest about failures.
@@ -96,7 +103,7 @@ for k, group in enumerate(sorted({j["group"] for j in jobs})):
         ax.plot(steps, rewards, marker=".", color=colours[k % len(colours)], alpha=0.8,
                 label=group if i == 0 else None)
 ax.axhline(args.threshold, color="0.5", ls="--", lw=0.8)
-ax.set(xlabel="env steps (end of episode)", ylabel="episode reward", title=f"{args.sweep_dir.name}: one line per seed")
+ax.set(xlabel="env steps (end of episode)", ylabel="episode reward", title="episode rewards, one line per seed")
 ax.grid(True, alpha=0.3)
 ax.legend(fontsize=6)
 fig.tight_layout()

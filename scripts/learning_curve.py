@@ -36,6 +36,9 @@ parser.add_argument("--eval-episodes", type=int, default=3)
 parser.add_argument("--overrides", nargs="*", default=[
     # The paper's MLP training (up to 2000 epochs, patience 25); symbolic fits once per round.
     "overrides.num_epochs_train_model=2000", "overrides.patience=25",
+    # Operon's evaluation budget pinned to 2e5 (the plugin's default when docs/results.md was
+    # measured; it is 1e5 since), so resumed pieces all search alike.
+    "++overrides.symbolic_max_evaluations=200000",
 ], help="extra Hydra overrides, e.g. overrides.trial_length=50 algorithm.num_particles=10")
 parser.add_argument("--torch-threads", type=int, default=1)
 parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/learning_curve"))

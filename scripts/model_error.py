@@ -31,6 +31,9 @@ parser.add_argument("--overrides", nargs="*", default=[
     # The paper's MLP training (up to 2000 epochs, patience 25, held-out elite selection); the
     # symbolic model fits once per round whatever the epochs say.
     "overrides.num_epochs_train_model=2000", "overrides.patience=25", "overrides.validation_ratio=0.1",
+    # Operon's evaluation budget pinned to 2e5 (the plugin's default when docs/results.md was
+    # measured; it is 1e5 since), so resumed pieces all search alike.
+    "++overrides.symbolic_max_evaluations=200000",
 ], help="extra Hydra overrides for every model")
 parser.add_argument("--label", default=None,
                     help="name written in the model column instead of the model's (e.g. for a budget variant)")

@@ -78,7 +78,7 @@ def plot(out: pathlib.Path, png: pathlib.Path, seed: int) -> None:
     if not runs:
         print("no runs to plot")
         return
-    fig, axes = plt.subplots(2, len(runs), figsize=(3.2 * len(runs), 5.2), dpi=80, squeeze=False)
+    fig, axes = plt.subplots(2, len(runs), figsize=(3.2 * len(runs), 5.2), dpi=55, squeeze=False)
     true_r = toy_1d_reward(S_PLOT)
     for col, path in enumerate(runs):
         run = json.loads(path.read_text())
