@@ -1,6 +1,5 @@
 """Faults a researcher meets: bad configuration, bad data, hostile model files, interrupts, and
 reruns that must reproduce."""
-import copy
 import csv
 import json
 import signal

@@ -14,7 +14,6 @@ from mbrl.util.replay_buffer import ReplayBuffer
 
 from conftest import TINY_OPERON, toy_transitions
 from mbrl_symbolic import ModelFileError, SymbolicEnsemble
-from mbrl_symbolic.models.expression import Expression
 from mbrl_symbolic.models.symbolic_ensemble import MODEL_FNAME
 from mbrl_symbolic.regressors import SINDyRegressor
 
