@@ -16,10 +16,10 @@ from hydra.errors import Hydra14MigrationWarning, InstantiationException
 
 import mbrl.algorithms.mbpo as mbpo
 import mbrl.algorithms.pets as pets
-import mbrl.util.env
 
 import mbrl_symbolic  # noqa: F401  (checks the stack, registers environments)
 from mbrl_symbolic.config import ConfigError, register_resolvers, validate
+from mbrl_symbolic.envs import make_env
 
 log = logging.getLogger(__name__)
 # MBRL-lib's yaml files need Hydra 1.1 semantics (`# @package _group_`); the warnings about that
@@ -47,7 +47,7 @@ def _user_error(error: BaseException) -> str:
 def run(cfg: omegaconf.DictConfig):
     try:
         torch.set_num_threads(int(cfg.get("torch_num_threads", 1)))
-        env, term_fn, reward_fn = mbrl.util.env.EnvHandler.make_env(cfg)
+        env, term_fn, reward_fn = make_env(cfg)
         validate(cfg, env)
         if cfg.algorithm.name not in ("pets", "mbpo"):
             raise ConfigError(f"algorithm={cfg.algorithm.name!r}: this CLI runs pets or mbpo")
@@ -55,7 +55,7 @@ def run(cfg: omegaconf.DictConfig):
         torch.manual_seed(cfg.seed)
         if cfg.algorithm.name == "pets":
             return pets.train(env, term_fn, reward_fn, cfg)
-        test_env, *_ = mbrl.util.env.EnvHandler.make_env(cfg)
+        test_env, *_ = make_env(cfg)
         return mbpo.train(env, test_env, term_fn, cfg)
     except Exception as error:
         message = _user_error(error)

@@ -13,10 +13,9 @@ import torch
 import mbrl.models
 import mbrl.planning
 import mbrl.util.common
-import mbrl.util.env
 import mbrl.util.replay_buffer
 
-import mbrl_symbolic  # noqa: F401  (checks the stack, registers the toy env)
+import mbrl_symbolic.envs  # checks the stack, registers the toy env
 from mbrl_symbolic.config import register_resolvers
 
 
@@ -29,7 +28,7 @@ def compose(overrides: Sequence[str]) -> omegaconf.DictConfig:
 
 def make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, object, object]:
     """MBRL-lib's EnvHandler: the env, its termination function and (if given) its reward function."""
-    return mbrl.util.env.EnvHandler.make_env(cfg)
+    return mbrl_symbolic.envs.make_env(cfg)
 
 
 def new_buffer(cfg: omegaconf.DictConfig, env: gym.Env, capacity: int, seed: int) -> mbrl.util.ReplayBuffer:

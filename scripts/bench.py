@@ -40,7 +40,6 @@ import torch
 import mbrl.models
 import mbrl.planning
 import mbrl.util.common
-import mbrl.util.env
 
 import mbrl_symbolic
 from mbrl_symbolic.config import register_resolvers
@@ -154,7 +153,7 @@ def trained(model: str, n: int, work_dir: pathlib.Path):
     """One PETS training round on n random transitions; returns (cfg, env, wrapper, wall seconds)."""
     cfg = compose(model, f"++algorithm.dataset_size={max(n, args.n_test)}",
                   f"overrides.num_epochs_train_model={args.mlp_epochs}")
-    env, term_fn, reward_fn = mbrl.util.env.EnvHandler.make_env(cfg)
+    env, term_fn, reward_fn = mbrl_symbolic.envs.make_env(cfg)
     buffer = random_buffer(cfg, env, n, args.seed)
     np.random.seed(cfg.seed)
     torch.manual_seed(cfg.seed)

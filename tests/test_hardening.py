@@ -2,6 +2,7 @@
 reruns that must reproduce."""
 import csv
 import json
+import pathlib
 import signal
 import subprocess
 import sys
@@ -41,6 +42,28 @@ def test_bad_configuration_exits_with_one_clear_message(tmp_path, override, mess
     assert message in text
     assert "Traceback" not in text
     assert not list(tmp_path.rglob("replay_buffer.npz"))  # failed before collecting any data
+
+
+@pytest.mark.parametrize("override, asset", [
+    ("overrides=pets_halfcheetah", "half_cheetah.xml"),
+    ("overrides=pets_pusher", "pusher.xml"),
+    ("overrides=pets_reacher", "pusher.xml"),  # mbrl 0.2.0's Reacher3DEnv loads pusher.xml
+])
+def test_env_whose_mujoco_model_the_mbrl_wheel_lacks_names_the_fix(tmp_path, override, asset):
+    import mbrl.env
+    if (pathlib.Path(mbrl.env.__file__).parent / "assets" / asset).exists():
+        pytest.skip("this MBRL-lib install ships mbrl/env/assets")
+    out = run_cli([override], tmp_path)
+    text = out.stdout + out.stderr
+    assert out.returncode == 2, text[-2000:]
+    assert asset in text and "source checkout" in text and "Traceback" not in text
+
+
+def test_mujoco_py_env_names_the_v4_replacement(tmp_path):
+    out = run_cli(["algorithm=mbpo", "overrides=mbpo_halfcheetah"], tmp_path)
+    text = out.stdout + out.stderr
+    assert out.returncode == 2, text[-2000:]
+    assert "overrides.env=gym___HalfCheetah-v4" in text and "Traceback" not in text
 
 
 # ---------------------------------------------------------------- numerical faults

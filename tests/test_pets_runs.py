@@ -1,5 +1,5 @@
 """Stock MBRL-lib PETS (mbrl.algorithms.pets.train) end to end through the console entry point,
-on the toy MDP and on cartpole_continuous, sized for CI."""
+on the toy MDP, cartpole_continuous and a gymnasium MuJoCo env, sized for CI."""
 import csv
 import json
 
@@ -62,6 +62,21 @@ def test_symbolic_pets_on_cartpole(tmp_path):
     report = json.loads((run_dir / "equations.json").read_text())
     assert len(report["members"][0]["equations"]) == 4  # rewards are given on cartpole
     assert len(report["elite_models"]) == 5  # num_elites of MBRL-lib's pets_cartpole
+
+
+def test_symbolic_pets_on_mujoco_inverted_pendulum(tmp_path):
+    """MBRL-lib's pets_inv_pendulum (gymnasium MuJoCo, learned reward, its own termination fn)."""
+    args = ["dynamics_model=symbolic", "overrides=pets_inv_pendulum",
+            "overrides.num_steps=25", "algorithm.initial_exploration_steps=20",
+            # One fit: gym envs keep their own 1000-step limit, and a good controller keeps the pole up.
+            "overrides.freq_train_model=1000",
+            "overrides.cem_population_size=40", "overrides.planning_horizon=5", "overrides.cem_num_iters=2",
+            "algorithm.num_particles=4", *TINY_OPERON_OVERRIDES]
+    _check(run_cli(args, tmp_path))
+    run_dir, rows = _rows(tmp_path)
+    report = json.loads((run_dir / "equations.json").read_text())
+    assert len(report["members"][0]["equations"]) == 5  # 4 next-state equations and the reward
+    assert all(float(r["episode_reward"]) >= 1 for r in rows)
 
 
 def test_stock_gaussian_mlp_pets_on_cartpole(tmp_path):
