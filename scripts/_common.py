@@ -2,7 +2,7 @@
 MBRL-lib's own data collection and training calls, so every script trains "exactly as PETS does"."""
 import csv
 import pathlib
-from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Dict, Iterable, List, Optional, Sequence
 
 import gymnasium as gym
 import hydra
@@ -15,7 +15,7 @@ import mbrl.planning
 import mbrl.util.common
 import mbrl.util.replay_buffer
 
-import mbrl_symbolic.envs  # checks the stack, registers the toy env
+from mbrl_symbolic.envs import make_env  # noqa: F401  (the scripts' env factory; checks the stack)
 from mbrl_symbolic.config import register_resolvers
 
 
@@ -24,11 +24,6 @@ def compose(overrides: Sequence[str]) -> omegaconf.DictConfig:
     register_resolvers()
     with hydra.initialize(version_base="1.1", config_path=None):
         return hydra.compose("mbrl_symbolic", overrides=list(overrides))
-
-
-def make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, object, object]:
-    """MBRL-lib's EnvHandler: the env, its termination function and (if given) its reward function."""
-    return mbrl_symbolic.envs.make_env(cfg)
 
 
 def new_buffer(cfg: omegaconf.DictConfig, env: gym.Env, capacity: int, seed: int) -> mbrl.util.ReplayBuffer:
