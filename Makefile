@@ -17,7 +17,9 @@ $(VENV)/.deps: pyproject.toml
 	touch $@
 
 setup: $(VENV)/.deps
-	# Reinstall the plugin itself (not editable) so that tests see the built wheel's contents.
+	# Reinstall the plugin itself (not editable) so that tests see the built wheel's contents; a
+	# stale build/ would put deleted modules back into the wheel.
+	rm -rf build
 	$(PIP) install --quiet --no-deps --force-reinstall .
 
 demo: setup

@@ -2,24 +2,30 @@
 
 Defaults to Symbolic-PETS on toy_1d; any MBRL-lib override works, e.g.
 ``mbrl-symbolic overrides=pets_cartpole dynamics_model=mlp``. A configuration error ends the run
-with exit status 2 and one message naming the key, before any environment step.
+with exit status 2 and one message naming the key, before any environment step; any other error
+is a bug and keeps its traceback.
 """
-import logging
-import sys
-import warnings
+from mbrl_symbolic._compat import check_stack
 
-import hydra
-import numpy as np
-import omegaconf
-import torch
-from hydra.errors import Hydra14MigrationWarning, InstantiationException
+check_stack()  # before hydra and mbrl are imported: a broken stack gets one message naming the fix
 
-import mbrl.algorithms.mbpo as mbpo
-import mbrl.algorithms.pets as pets
+import logging  # noqa: E402
+import re  # noqa: E402
+import sys  # noqa: E402
+import warnings  # noqa: E402
 
-import mbrl_symbolic  # noqa: F401  (checks the stack, registers environments)
-from mbrl_symbolic.config import ConfigError, register_resolvers, validate
-from mbrl_symbolic.envs import make_env
+import hydra  # noqa: E402
+import numpy as np  # noqa: E402
+import omegaconf  # noqa: E402
+import torch  # noqa: E402
+from hydra.errors import Hydra14MigrationWarning, InstantiationException  # noqa: E402
+
+import mbrl.algorithms.mbpo as mbpo  # noqa: E402
+import mbrl.algorithms.pets as pets  # noqa: E402
+
+from mbrl_symbolic.checks import ConfigError  # noqa: E402
+from mbrl_symbolic.config import register_resolvers, validate  # noqa: E402
+from mbrl_symbolic.envs import make_env  # noqa: E402
 
 log = logging.getLogger(__name__)
 # MBRL-lib's yaml files need Hydra 1.1 semantics (`# @package _group_`); the warnings about that
@@ -29,28 +35,42 @@ warnings.filterwarnings("ignore", message=".*deprecated keyword in package heade
 register_resolvers()
 
 EXIT_CONFIG_ERROR = 2
+# A TypeError raised by the call itself, not inside the target: a key the target does not take.
+_SIGNATURE_ERROR = re.compile(r"unexpected keyword argument|missing \d+ required (positional|keyword)")
 
 
-def _user_error(error: BaseException) -> str:
-    """The message of a configuration problem (its innermost cause), or '' for a genuine crash."""
-    if not isinstance(error, (ConfigError, InstantiationException, omegaconf.errors.OmegaConfBaseException)):
-        return ""
-    message = str(error)
-    while error is not None:  # the deepest ValueError is the plugin's own check, if any
-        if isinstance(error, ValueError):
-            message = str(error)
+def config_error_message(error: BaseException) -> str:
+    """The message of a configuration error, or '' when ``error`` is a bug.
+
+    Configuration errors are the plugin's :class:`ConfigError` (raised anywhere, e.g. in a
+    constructor that Hydra calls), OmegaConf's errors (missing or mistyped keys), and Hydra
+    instantiation errors that name a target it cannot import or a key the target does not take.
+    """
+    chain = []
+    while error is not None:
+        chain.append(error)
         error = error.__cause__
-    return message
+    for e in chain:
+        if isinstance(e, ConfigError):
+            return str(e)
+    if isinstance(chain[0], omegaconf.errors.OmegaConfBaseException):
+        return str(chain[0])
+    if isinstance(chain[0], InstantiationException) and (
+        len(chain) == 1 or isinstance(chain[-1], ImportError)
+        or (isinstance(chain[-1], TypeError) and _SIGNATURE_ERROR.search(str(chain[-1])))
+    ):
+        return str(chain[0])
+    return ""
 
 
 @hydra.main(version_base="1.1", config_path=None, config_name="mbrl_symbolic")
 def run(cfg: omegaconf.DictConfig):
     try:
-        torch.set_num_threads(int(cfg.get("torch_num_threads", 1)))
         env, term_fn, reward_fn = make_env(cfg)
         validate(cfg, env)
         if cfg.algorithm.name not in ("pets", "mbpo"):
             raise ConfigError(f"algorithm={cfg.algorithm.name!r}: this CLI runs pets or mbpo")
+        torch.set_num_threads(cfg.get("torch_num_threads", 1))
         np.random.seed(cfg.seed)
         torch.manual_seed(cfg.seed)
         if cfg.algorithm.name == "pets":
@@ -58,7 +78,7 @@ def run(cfg: omegaconf.DictConfig):
         test_env, *_ = make_env(cfg)
         return mbpo.train(env, test_env, term_fn, cfg)
     except Exception as error:
-        message = _user_error(error)
+        message = config_error_message(error)
         if not message:
             raise
         log.error("%s", message)

@@ -6,9 +6,7 @@ import omegaconf
 import torch
 from omegaconf import OmegaConf
 
-
-class ConfigError(ValueError):
-    """A run configuration that cannot work; the message names the key and the valid values."""
+from mbrl_symbolic.checks import ConfigError
 
 
 def default_device() -> str:

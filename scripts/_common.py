@@ -1,8 +1,18 @@
-"""Small helpers shared by the experiment scripts: Hydra composition of the plugin's config, and
-MBRL-lib's own data collection and training calls, so every script trains "exactly as PETS does"."""
+"""What the experiment scripts share, so that each one trains, plans and reports "exactly as PETS
+does": the plugin's config composed as ``mbrl-symbolic`` would, random-policy data collected as
+``pets.train`` collects it, one training round through MBRL-lib's own trainer, MBRL-lib's CEM agent,
+and the "median [min, max] over seeds" cells of every summary table.
+
+Seeding, one convention everywhere: data for seed ``s`` comes from ``make_env`` with
+``cfg.seed = s`` (MBRL-lib then seeds the env's reset and its action space, which MBRL-lib's
+``RandomAgent`` samples), collected by ``rollout_agent_trajectories`` without re-seeding each
+episode; the replay buffer's own generator is seeded with ``s`` as well.
+"""
 import csv
 import pathlib
-from typing import Dict, Iterable, List, Optional, Sequence
+import time
+import warnings
+from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import gymnasium as gym
 import hydra
@@ -15,8 +25,12 @@ import mbrl.planning
 import mbrl.util.common
 import mbrl.util.replay_buffer
 
-from mbrl_symbolic.envs import make_env  # noqa: F401  (the scripts' env factory; checks the stack)
 from mbrl_symbolic.config import register_resolvers
+from mbrl_symbolic.envs import make_env
+
+# Hydra's notes on version_base and MBRL-lib's `# @package _group_` headers would bury the output.
+warnings.filterwarnings("ignore", message=r"\s*version_base")
+warnings.filterwarnings("ignore", message=r".*package header")
 
 
 def compose(overrides: Sequence[str]) -> omegaconf.DictConfig:
@@ -26,23 +40,23 @@ def compose(overrides: Sequence[str]) -> omegaconf.DictConfig:
         return hydra.compose("mbrl_symbolic", overrides=list(overrides))
 
 
-def new_buffer(cfg: omegaconf.DictConfig, env: gym.Env, capacity: int, seed: int) -> mbrl.util.ReplayBuffer:
-    """A replay buffer exactly as ``pets.train`` creates it, with room for ``capacity`` transitions."""
+def random_data(cfg: omegaconf.DictConfig, n: int, seed: int, capacity: Optional[int] = None
+                ) -> Tuple[gym.Env, Callable, Optional[Callable], mbrl.util.ReplayBuffer]:
+    """The env (built for ``seed``), its termination and reward functions, and a replay buffer as
+    ``pets.train`` creates it (room for ``capacity`` transitions, default ``n``) holding ``n``
+    transitions of MBRL-lib's ``RandomAgent``."""
     cfg = cfg.copy()
     omegaconf.OmegaConf.set_struct(cfg, False)
-    cfg.algorithm.dataset_size = int(capacity)
+    cfg.seed = seed
+    cfg.algorithm.dataset_size = int(capacity or n)
+    env, term_fn, reward_fn = make_env(cfg)
     dtype = np.double if cfg.algorithm.get("normalize_double_precision", False) else np.float32
-    return mbrl.util.common.create_replay_buffer(
+    buffer = mbrl.util.common.create_replay_buffer(
         cfg, env.observation_space.shape, env.action_space.shape, rng=np.random.default_rng(seed),
-        obs_type=dtype, action_type=dtype, reward_type=dtype,
-    )
-
-
-def collect_random(env: gym.Env, buffer: mbrl.util.ReplayBuffer, steps: int, seed: int) -> None:
-    """``steps`` transitions of MBRL-lib's RandomAgent (uniform actions), seeded by ``seed``."""
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
-    mbrl.util.common.rollout_agent_trajectories(env, steps, mbrl.planning.RandomAgent(env), {}, replay_buffer=buffer)
+        obs_type=dtype, action_type=dtype, reward_type=dtype)
+    if n:
+        mbrl.util.common.rollout_agent_trajectories(env, n, mbrl.planning.RandomAgent(env), {}, replay_buffer=buffer)
+    return env, term_fn, reward_fn, buffer
 
 
 def build_model(cfg: omegaconf.DictConfig, env: gym.Env) -> mbrl.models.OneDTransitionRewardModel:
@@ -54,14 +68,50 @@ def build_trainer(cfg: omegaconf.DictConfig, model: mbrl.models.Model) -> mbrl.m
     return mbrl.models.ModelTrainer(model, optim_lr=cfg.overrides.model_lr, weight_decay=cfg.overrides.model_wd)
 
 
-def train(cfg: omegaconf.DictConfig, model: mbrl.models.Model, trainer: mbrl.models.ModelTrainer,
-          buffer: mbrl.util.ReplayBuffer, work_dir: Optional[pathlib.Path] = None) -> None:
-    """One PETS training round (``train_model_and_save_model_and_data``)."""
+def train_round(cfg: omegaconf.DictConfig, model: mbrl.models.Model, trainer: mbrl.models.ModelTrainer,
+                buffer: mbrl.util.ReplayBuffer, work_dir: Optional[pathlib.Path] = None) -> float:
+    """One PETS training round (``train_model_and_save_model_and_data``); returns its wall seconds."""
+    start = time.perf_counter()
     mbrl.util.common.train_model_and_save_model_and_data(model, trainer, cfg.overrides, buffer, work_dir=work_dir)
+    return time.perf_counter() - start
 
 
-def set_threads(torch_threads: int) -> None:
-    torch.set_num_threads(torch_threads)
+def build_agent(cfg: omegaconf.DictConfig, env: gym.Env, model: mbrl.models.Model, term_fn: Callable,
+                reward_fn: Optional[Callable]) -> Tuple[mbrl.models.ModelEnv, mbrl.planning.Agent]:
+    """``ModelEnv`` and the trajectory-optimiser agent exactly as ``pets.train`` builds them."""
+    generator = torch.Generator(device=cfg.device)
+    generator.manual_seed(cfg.seed)
+    model_env = mbrl.models.ModelEnv(env, model, term_fn, reward_fn, generator=generator)
+    agent = mbrl.planning.create_trajectory_optim_agent_for_model(
+        model_env, cfg.algorithm.agent, num_particles=cfg.algorithm.num_particles)
+    return model_env, agent
+
+
+def run_episode(env: gym.Env, agent: mbrl.planning.Agent, seed: int) -> Tuple[List[float], List[float]]:
+    """One episode of ``agent`` from ``env.reset(seed=seed)``: the visited observations' first
+    coordinate (start included) and the rewards."""
+    obs, _ = env.reset(seed=seed)
+    agent.reset()
+    states, rewards, end = [float(obs[0])], [], False
+    while not end:
+        obs, reward, terminated, truncated, _ = env.step(agent.act(obs))
+        states.append(float(obs[0]))
+        rewards.append(float(reward))
+        end = terminated or truncated
+    return states, rewards
+
+
+def median_range(values: Sequence[float], fmt: str = "{:.2e}") -> str:
+    """The summary cell of every table: ``median [min, max] (n=...)`` over seeds, or ``-``."""
+    if not len(values):
+        return "-"
+    return f"{fmt.format(np.median(values))} [{fmt.format(min(values))}, {fmt.format(max(values))}] (n={len(values)})"
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[object]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
 
 
 def read_rows(path: pathlib.Path) -> List[Dict[str, str]]:

@@ -16,34 +16,31 @@ with the members' learned reward at a = 0 and the roll-outs, and `<out>/toy_mdp.
 import argparse
 import json
 import pathlib
-import time
 
 import numpy as np
 import scipy.ndimage
 import torch
 
-import mbrl.models
-import mbrl.planning
-
 import _common
 from mbrl_symbolic.envs.toy_1d import toy_1d_reward
 
-parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-parser.add_argument("--models", nargs="+", default=["symbolic", "mlp"])
-parser.add_argument("--random-transitions", type=int, nargs="+", default=[500, 20])
-parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-parser.add_argument("--eval-episodes", type=int, default=3)
-parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every run")
-parser.add_argument("--grid-step", type=float, default=1e-3, help="dynamic-programming grid step")
-parser.add_argument("--torch-threads", type=int, default=1)
-parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/toy_mdp"))
-parser.add_argument("--plot-only", action="store_true")
-args = parser.parse_args()
-
 FIELDS = ["model", "random_transitions", "seed", "episode", "start_state", "episode_return",
           "optimal_return", "fraction_of_optimal", "train_s"]
-csv_path = args.out / "toy_mdp.csv"
 S_PLOT = np.linspace(-11, 11, 1101)
+
+
+def parse_args() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--models", nargs="+", default=["symbolic", "mlp"])
+    parser.add_argument("--random-transitions", type=int, nargs="+", default=[500, 20])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--eval-episodes", type=int, default=3)
+    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every run")
+    parser.add_argument("--grid-step", type=float, default=1e-3, help="dynamic-programming grid step")
+    parser.add_argument("--torch-threads", type=int, default=1)
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/toy_mdp"))
+    parser.add_argument("--plot-only", action="store_true")
+    return parser.parse_args()
 
 
 class OptimalReturn:
@@ -68,6 +65,44 @@ class OptimalReturn:
         if lo == 0 or hi >= len(self.grid) or i >= len(self.grid):
             raise ValueError(f"start state {s0} lies outside the DP grid; enlarge its reach.")
         return float(self.q[lo:hi].max())
+
+
+def run(args: argparse.Namespace, model_name: str, n: int, seed: int) -> list:
+    """One model update from ``n`` random transitions, then the evaluation episodes; writes the
+    members' learned reward at a = 0 and the roll-outs to ``curves/``."""
+    cfg = _common.compose([f"dynamics_model={model_name}", "overrides=pets_toy_1d", "device=cpu", f"seed={seed}",
+                           *args.overrides])
+    optimal = OptimalReturn(cfg.overrides.trial_length, args.grid_step, reach=cfg.overrides.trial_length + 2)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    env, term_fn, reward_fn, buffer = _common.random_data(cfg, n, seed)
+    model = _common.build_model(cfg, env)
+    train_s = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer)
+    _, agent = _common.build_agent(cfg, env, model, term_fn, reward_fn)
+    rows, episodes = [], []
+    for episode in range(args.eval_episodes):
+        states, rewards = _common.run_episode(env, agent, seed=10_000 + 100 * seed + episode)
+        best = optimal(states[0])
+        episodes.append({"states": states, "rewards": rewards, "return": sum(rewards), "optimal": best})
+        rows.append({"model": model_name, "random_transitions": n, "seed": seed, "episode": episode,
+                     "start_state": states[0], "episode_return": sum(rewards), "optimal_return": best,
+                     "fraction_of_optimal": sum(rewards) / best, "train_s": round(train_s, 2)})
+        print(rows[-1], flush=True)
+    # Each member's learned reward at a = 0 (the paper's top row), through the wrapper's own input
+    # processing, so the MLP sees normalised inputs and the symbolic model raw ones.
+    with torch.no_grad():
+        grid = torch.tensor(S_PLOT[:, None], dtype=torch.float32)
+        member_out = model.model.forward(model._get_model_input(grid, torch.zeros_like(grid)),
+                                         use_propagation=False)[0]
+    data = buffer.get_all()
+    (args.out / "curves" / f"{model_name}_{n}_seed{seed}.json").write_text(json.dumps({
+        "model": model_name, "random_transitions": n, "seed": seed,
+        "elites": [int(e) for e in model.model.elite_models],
+        "member_reward": member_out[..., -1].double().cpu().numpy().round(4).tolist(),
+        "train_next_s": data.next_obs[:, 0].round(4).tolist(), "train_r": data.rewards.round(4).tolist(),
+        "episodes": episodes,
+    }))
+    return rows
 
 
 def plot(out: pathlib.Path, png: pathlib.Path, seed: int) -> None:
@@ -105,84 +140,36 @@ def plot(out: pathlib.Path, png: pathlib.Path, seed: int) -> None:
 
 
 def summarise(csv_file: pathlib.Path, md: pathlib.Path) -> None:
-    """Fraction of the optimal return per model and data size: median and range over all episodes."""
+    """Fraction of the optimal return per model and data size, over all evaluation episodes."""
     rows = _common.read_rows(csv_file)
-    lines = ["| model | random transitions | seeds | median fraction of optimal | min-max (all episodes) |",
-             "| --- | --- | --- | --- | --- |"]
+    table = []
     for model in sorted({r["model"] for r in rows}):
         for n in sorted({int(r["random_transitions"]) for r in rows if r["model"] == model}, reverse=True):
             sel = [r for r in rows if r["model"] == model and int(r["random_transitions"]) == n]
-            frac = [float(r["fraction_of_optimal"]) for r in sel]
-            lines.append(f"| {model} | {n} | {len({r['seed'] for r in sel})} | {np.median(frac):.3f} | "
-                         f"{min(frac):.3f} to {max(frac):.3f} |")
-    md.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+            table.append([model, n, len({r["seed"] for r in sel}),
+                          _common.median_range([float(r["fraction_of_optimal"]) for r in sel], "{:.3f}")])
+    text = _common.markdown_table(["model", "random transitions", "seeds",
+                                   "fraction of optimal: median [min, max] over episodes"], table)
+    md.write_text(text)
+    print(text)
 
 
-if args.plot_only:
+def main() -> None:
+    args = parse_args()
+    csv_path = args.out / "toy_mdp.csv"
+    if not args.plot_only:
+        torch.set_num_threads(args.torch_threads)
+        print(f"torch threads {torch.get_num_threads()}")
+        (args.out / "curves").mkdir(parents=True, exist_ok=True)
+        done = {(r["model"], int(r["random_transitions"]), int(r["seed"])) for r in _common.read_rows(csv_path)}
+        for model_name in args.models:
+            for n in args.random_transitions:
+                for seed in args.seeds:
+                    if (model_name, n, seed) not in done:
+                        _common.append_rows(csv_path, run(args, model_name, n, seed), FIELDS)
     plot(args.out, args.out / "toy_mdp.png", seed=0)
     summarise(csv_path, args.out / "toy_mdp_summary.md")
-    raise SystemExit(0)
 
-_common.set_threads(args.torch_threads)
-(args.out / "curves").mkdir(parents=True, exist_ok=True)
-done = {(r["model"], int(r["random_transitions"]), int(r["seed"])) for r in _common.read_rows(csv_path)}
-print(f"torch threads {torch.get_num_threads()}")
 
-for model_name in args.models:
-    for n in args.random_transitions:
-        for seed in args.seeds:
-            if (model_name, n, seed) in done:
-                continue
-            cfg = _common.compose([f"dynamics_model={model_name}", "overrides=pets_toy_1d", "device=cpu",
-                                   f"seed={seed}", *args.overrides])
-            if "regressor" in cfg.dynamics_model and "n_threads" in cfg.dynamics_model.regressor:
-                print(f"Operon n_threads {cfg.dynamics_model.regressor.n_threads}")
-            optimal = OptimalReturn(cfg.overrides.trial_length, args.grid_step, reach=cfg.overrides.trial_length + 2)
-            np.random.seed(seed)
-            torch.manual_seed(seed)
-            env, term_fn, reward_fn = _common.make_env(cfg)
-            buffer = _common.new_buffer(cfg, env, n, seed)
-            _common.collect_random(env, buffer, n, seed)
-            model = _common.build_model(cfg, env)
-            start = time.perf_counter()
-            _common.train(cfg, model, _common.build_trainer(cfg, model), buffer)
-            train_s = time.perf_counter() - start
-            generator = torch.Generator(device=cfg.device)
-            generator.manual_seed(seed)
-            model_env = mbrl.models.ModelEnv(env, model, term_fn, reward_fn, generator=generator)
-            agent = mbrl.planning.create_trajectory_optim_agent_for_model(
-                model_env, cfg.algorithm.agent, num_particles=cfg.algorithm.num_particles)
-            rows, episodes = [], []
-            for episode in range(args.eval_episodes):
-                obs, _ = env.reset(seed=10_000 + 100 * seed + episode)
-                agent.reset()
-                states, rewards, end = [float(obs[0])], [], False
-                while not end:
-                    obs, reward, terminated, truncated, _ = env.step(agent.act(obs))
-                    states.append(float(obs[0]))
-                    rewards.append(float(reward))
-                    end = terminated or truncated
-                best = optimal(states[0])
-                episodes.append({"states": states, "rewards": rewards, "return": sum(rewards), "optimal": best})
-                rows.append({"model": model_name, "random_transitions": n, "seed": seed, "episode": episode,
-                             "start_state": states[0], "episode_return": sum(rewards), "optimal_return": best,
-                             "fraction_of_optimal": sum(rewards) / best, "train_s": round(train_s, 2)})
-                print(rows[-1], flush=True)
-            # Each member's learned reward at a = 0 (the paper's top row), through the wrapper's own
-            # input processing, so the MLP sees normalised inputs and the symbolic model raw ones.
-            with torch.no_grad():
-                grid = torch.tensor(S_PLOT[:, None], dtype=torch.float32)
-                model_in = model._get_model_input(grid, torch.zeros_like(grid))
-                member_out = model.model.forward(model_in, use_propagation=False)[0]
-            data = buffer.get_all()
-            (args.out / "curves" / f"{model_name}_{n}_seed{seed}.json").write_text(json.dumps({
-                "model": model_name, "random_transitions": n, "seed": seed,
-                "elites": [int(e) for e in model.model.elite_models],
-                "member_reward": member_out[..., -1].double().cpu().numpy().round(4).tolist(),
-                "train_next_s": data.next_obs[:, 0].round(4).tolist(), "train_r": data.rewards.round(4).tolist(),
-                "episodes": episodes,
-            }))
-            _common.append_rows(csv_path, rows, FIELDS)
-plot(args.out, args.out / "toy_mdp.png", seed=0)
-summarise(csv_path, args.out / "toy_mdp_summary.md")
+if __name__ == "__main__":
+    main()

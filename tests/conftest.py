@@ -3,21 +3,21 @@ import os
 import subprocess
 import sys
 from pathlib import Path
-from typing import List
+from typing import List, Optional
 
 import numpy as np
 import torch
 from hypothesis import strategies as st
 
 from mbrl_symbolic.envs import Toy1DEnv
-from mbrl_symbolic.models.expression import ARITY, OPERATORS
+from mbrl_symbolic.expression import ARITY, OPERATORS
 
 # Planning batches in tests are small; one thread keeps the 2-core CI machine predictable.
 torch.set_num_threads(1)
 
 # Small Operon searches (well under a second each) used wherever a test needs a real fit.
 TINY_OPERON = {
-    "_target_": "pyoperon.sklearn.SymbolicRegressor",
+    "_target_": "mbrl_symbolic.regressors.OperonRegressor",
     "allowed_symbols": "add,sub,mul,div,constant,variable,sin,cos",
     "population_size": 60,
     "generations": 30,
@@ -50,9 +50,13 @@ def toy_transitions(n: int, seed: int = 0):
     return (np.array(obs_l), np.array(act_l), np.array(next_l), np.array(rew_l, dtype=np.float32))
 
 
-def run_cli(args: List[str], cwd: Path, timeout: int = 600) -> subprocess.CompletedProcess:
-    """Runs the installed console entry point as a user would, in a fresh process."""
+def run_cli(args: List[str], cwd: Path, timeout: int = 600, pythonpath: Optional[Path] = None
+            ) -> subprocess.CompletedProcess:
+    """Runs the installed console entry point as a user would, in a fresh process (with
+    ``pythonpath`` on its path, for targets defined by the tests)."""
     env = dict(os.environ, HYDRA_FULL_ERROR="1")
+    if pythonpath is not None:
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(pythonpath), env.get("PYTHONPATH")]))
     return subprocess.run(
         [sys.executable, "-m", "mbrl_symbolic", f"root_dir={cwd}", "device=cpu", *args],
         cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout,

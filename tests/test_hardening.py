@@ -14,9 +14,9 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import TINY_OPERON, TINY_OPERON_OVERRIDES, random_trees, run_cli
+from conftest import TINY_OPERON, TINY_OPERON_OVERRIDES, run_cli
 from mbrl_symbolic import ModelFileError, SymbolicEnsemble
-from mbrl_symbolic.models.symbolic_ensemble import MODEL_FNAME
+from mbrl_symbolic.persistence import MODEL_FNAME
 
 FAST_TOY = ["algorithm.initial_exploration_steps=30", "overrides.num_steps=20", "overrides.cem_population_size=60",
             "overrides.cem_num_iters=3", "overrides.num_epochs_train_model=3", *TINY_OPERON_OVERRIDES]
@@ -34,14 +34,49 @@ FAST_TOY = ["algorithm.initial_exploration_steps=30", "overrides.num_steps=20", 
     ("overrides.cem_population_size=-3", "overrides.cem_population_size=-3"),
     ("overrides.validation_ratio=1.5", "validation_ratio=1.5: must be a number in [0, 1)"),
     ("dynamics_model.propagation_method=ts_inf", "propagation_method='ts_inf'"),
+    ("torch_num_threads=0", "torch_num_threads=0: must be an integer >= 1"),
+    ("algorithm.normalize=true", "algorithm.normalize=true: SymbolicEnsemble standardises its inputs itself"),
+    ("+dynamics_model.no_such_key=1", "unexpected keyword argument 'no_such_key'"),
 ])
 def test_bad_configuration_exits_with_one_clear_message(tmp_path, override, message):
-    out = run_cli([override], tmp_path)
+    out = run_cli([*FAST_TOY, override], tmp_path)
     text = out.stdout + out.stderr
     assert out.returncode == 2, text[-2000:]
     assert message in text
     assert "Traceback" not in text
     assert not list(tmp_path.rglob("replay_buffer.npz"))  # failed before collecting any data
+
+
+def test_a_bug_keeps_its_traceback(tmp_path):
+    """Only configuration errors get the one-message exit; a bug inside a constructor is not one."""
+    out = run_cli(["dynamics_model._target_=broken_targets.ModelWithABug", *FAST_TOY], tmp_path,
+                  pythonpath=pathlib.Path(__file__).parent)
+    text = out.stdout + out.stderr
+    assert out.returncode == 1, text[-2000:]
+    assert "Traceback" in text and "ZeroDivisionError" in text
+
+
+def test_configuration_errors_are_told_from_bugs():
+    from hydra.errors import InstantiationException
+    from omegaconf.errors import MissingMandatoryValue
+
+    from mbrl_symbolic.checks import ConfigError
+    from mbrl_symbolic.cli import config_error_message
+
+    def wrapped(cause):
+        try:
+            raise InstantiationException("Error in call to target 'x.Y'") from cause
+        except InstantiationException as e:
+            return e
+
+    assert config_error_message(wrapped(ConfigError("dynamics_model.x must be > 0"))) == "dynamics_model.x must be > 0"
+    assert config_error_message(wrapped(ImportError("no module x"))).startswith("Error in call")
+    assert config_error_message(wrapped(TypeError("__init__() got an unexpected keyword argument 'z'")))
+    assert config_error_message(MissingMandatoryValue("Missing mandatory value: overrides.env"))
+    for bug in (ZeroDivisionError("division by zero"), TypeError("unsupported operand type(s) for +"),
+                KeyError("elite"), ValueError("a ValueError from inside a library")):
+        assert config_error_message(wrapped(bug)) == ""
+        assert config_error_message(bug) == ""
 
 
 @pytest.mark.parametrize("override, asset", [
@@ -67,32 +102,6 @@ def test_mujoco_py_env_names_the_v4_replacement(tmp_path):
 
 
 # ---------------------------------------------------------------- numerical faults
-def _ensemble(members, in_size=3):
-    ens = SymbolicEnsemble(in_size=in_size, out_size=2, device="cpu", regressor=TINY_OPERON, ensemble_size=2)
-    state = ens.get_extra_state()
-    state["members"] = [[[list(node) for node in tree] for tree in row] for row in members]
-    state["output_low"], state["output_high"], state["output_fallback"] = [-50.0, -50.0], [50.0, 50.0], [0.0, 0.0]
-    ens.set_extra_state(state)
-    return ens
-
-
-special = st.sampled_from([0.0, -0.0, 1e-30, -1e-30, 1e30, -1e30, 88.0, 710.0, -1.0, 1.0, np.pi / 2])
-inputs = st.lists(st.lists(st.one_of(special, st.floats(-1e3, 1e3)), min_size=3, max_size=3), min_size=1, max_size=8)
-
-
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(random_trees(depth=5), min_size=4, max_size=4), inputs,
-       st.sampled_from([None, "random_model", "fixed_model", "expectation"]))
-def test_no_nan_or_inf_ever_leaves_the_model(trees, rows, method):
-    ens = _ensemble([trees[:2], trees[2:]])
-    ens.set_propagation_method(method)
-    x = torch.tensor(rows, dtype=torch.float32)
-    indices = ens.sample_propagation_indices(len(rows), torch.Generator().manual_seed(0))
-    out = ens.forward(x, rng=torch.Generator().manual_seed(1), propagation_indices=indices)[0]
-    assert torch.isfinite(out).all()
-    assert (out.abs() <= 50.0).all()
-
-
 @pytest.mark.parametrize("scale", [1e-6, 1.0, 1e6])
 def test_extreme_magnitudes_fit_and_predict_finitely(scale):
     rng = np.random.default_rng(0)

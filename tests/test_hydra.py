@@ -46,13 +46,38 @@ def build_pets_parts(cfg: omegaconf.DictConfig):
     return env, model, agent
 
 
+# What each shipped option selects, by values that tell it from the other options of its group.
+SELECTS = {
+    ("action_optimizer", "cem"): {"action_optimizer._target_": "mbrl.planning.CEMOptimizer"},
+    ("action_optimizer", "icem"): {"action_optimizer._target_": "mbrl.planning.ICEMOptimizer"},
+    ("action_optimizer", "mppi"): {"action_optimizer._target_": "mbrl.planning.MPPIOptimizer"},
+    ("algorithm", "pets"): {"algorithm.name": "pets", "algorithm.agent._recursive_": False},
+    ("algorithm", "mbpo"): {"algorithm.name": "mbpo", "algorithm.agent._target_": "mbrl.third_party.pytorch_sac_pranz24.sac.SAC"},
+    ("dynamics_model", "basic_ensemble"): {"dynamics_model._target_": "mbrl.models.BasicEnsemble",
+                                           "dynamics_model.member_cfg._recursive_": False},
+    ("dynamics_model", "gaussian_mlp"): {"dynamics_model._target_": "mbrl.models.GaussianMLP",
+                                         "dynamics_model.ensemble_size": 1, "dynamics_model._recursive_": False},
+    ("dynamics_model", "gaussian_mlp_ensemble"): {"dynamics_model._target_": "mbrl.models.GaussianMLP",
+                                                  "dynamics_model.ensemble_size": 7,
+                                                  "dynamics_model.deterministic": False},
+    ("dynamics_model", "mlp"): {"dynamics_model._target_": "mbrl.models.GaussianMLP",
+                                "dynamics_model.deterministic": True, "dynamics_model.num_layers": 4},
+    ("dynamics_model", "symbolic"): {"dynamics_model._target_": "mbrl_symbolic.SymbolicEnsemble",
+                                     "dynamics_model.regressor._target_": "mbrl_symbolic.regressors.OperonRegressor"},
+    ("dynamics_model", "sindy"): {"dynamics_model._target_": "mbrl_symbolic.SymbolicEnsemble",
+                                  "dynamics_model.regressor._target_": "mbrl_symbolic.regressors.SINDyRegressor"},
+    ("overrides", "pets_toy_1d"): {"overrides.env": "toy_1d", "overrides.env_cfg._target_": "mbrl_symbolic.envs.Toy1DEnv"},
+    ("symbolic_regressor", "operon"): {"dynamics_model.regressor._target_": "mbrl_symbolic.regressors.OperonRegressor"},
+    ("symbolic_regressor", "sindy"): {"dynamics_model.regressor._target_": "mbrl_symbolic.regressors.SINDyRegressor"},
+}
+
+
 def test_every_shipped_option_is_tested():
-    assert {g for g, _ in GROUP_OPTIONS} == {
-        "action_optimizer", "algorithm", "dynamics_model", "overrides", "symbolic_regressor"}
+    assert set(GROUP_OPTIONS) == set(SELECTS)
 
 
 @pytest.mark.parametrize("group, option", GROUP_OPTIONS)
-def test_every_group_option_composes(group, option):
+def test_every_group_option_composes_and_selects_what_it_names(group, option):
     extra = {
         # Options whose interpolations need a matching overrides file.
         ("action_optimizer", "icem"): ["overrides=pets_icem_cartpole"],
@@ -61,14 +86,15 @@ def test_every_group_option_composes(group, option):
     }.get((group, option), [])
     cfg = plugin_cfg(f"{group}={option}", *extra)
     node = cfg.dynamics_model.regressor if group == "symbolic_regressor" else cfg[group]
-    resolved = omegaconf.OmegaConf.to_container(node, resolve=True, throw_on_missing=False)
-    assert resolved
+    assert omegaconf.OmegaConf.to_container(node, resolve=True, throw_on_missing=False)  # interpolations resolve
+    for key, value in SELECTS[(group, option)].items():
+        assert omegaconf.OmegaConf.select(cfg, key) == value, key
 
 
 def test_cli_defaults_are_symbolic_pets_on_toy_1d():
     cfg = plugin_cfg()
     assert cfg.dynamics_model._target_ == "mbrl_symbolic.SymbolicEnsemble"
-    assert cfg.dynamics_model.regressor._target_ == "pyoperon.sklearn.SymbolicRegressor"
+    assert cfg.dynamics_model.regressor._target_ == "mbrl_symbolic.regressors.OperonRegressor"
     assert cfg.dynamics_model.regressor.allowed_symbols == "add,sub,mul,div,constant,variable,sin,exp,abs"
     assert cfg.overrides.env == "toy_1d" and cfg.algorithm.initial_exploration_steps == 500
     assert cfg.overrides.cem_population_size == 1000 and cfg.overrides.planning_horizon == 3

@@ -1,6 +1,7 @@
 """The plugin as installed: a non-editable build, its config files, its console script, and the
 one clear error a broken stack gets."""
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -36,22 +37,28 @@ def test_console_script_help():
     assert exe is not None
     out = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert "dynamics_model: symbolic" in out.stdout or "dynamics_model" in out.stdout
+    # The plugin's groups next to MBRL-lib's, and the default model in the composed config.
+    assert re.search(r"^dynamics_model: .*\bgaussian_mlp_ensemble\b.*\bsymbolic\b", out.stdout, re.M)
+    assert re.search(r"^symbolic_regressor: operon, sindy$", out.stdout, re.M)
+    assert re.search(r"^overrides: .*\bpets_cartpole\b.*\bpets_toy_1d\b", out.stdout, re.M)
+    assert "_target_: mbrl_symbolic.SymbolicEnsemble" in out.stdout
 
 
-@pytest.mark.parametrize(
-    "dist, version",
-    [("hydra-core", "1.0.3"), ("omegaconf", "2.0.6"), ("gymnasium", "0.26.3"), ("mbrl", "0.1.5")],
-)
-def test_import_names_the_fix_for_a_broken_stack(tmp_path, dist, version):
+@pytest.mark.parametrize("dist, version, code", [
+    ("hydra-core", "1.0.3", "from mbrl_symbolic import SymbolicEnsemble"),
+    ("omegaconf", "2.0.6", "from mbrl_symbolic import SymbolicEnsemble"),
+    ("gymnasium", "0.26.3", "from mbrl_symbolic import SymbolicEnsemble"),
+    ("mbrl", "0.1.5", "from mbrl_symbolic import SymbolicEnsemble"),
+    ("hydra-core", "1.0.3", "import mbrl_symbolic.cli"),  # the console script, before hydra is imported
+])
+def test_import_names_the_fix_for_a_broken_stack(tmp_path, dist, version, code):
     # A distribution metadata folder earlier on sys.path is what importlib.metadata reports,
     # exactly as if pip had installed that version.
     meta = tmp_path / f"{dist.replace('-', '_')}-{version}.dist-info"
     meta.mkdir()
     (meta / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n")
     env = dict(os.environ, PYTHONPATH=str(tmp_path))
-    out = subprocess.run([sys.executable, "-c", "import mbrl_symbolic"], env=env,
-                         capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode != 0
     assert "IncompatibleStackError" in out.stderr
     assert f"{dist} {version} is installed" in out.stderr

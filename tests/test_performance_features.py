@@ -1,5 +1,5 @@
 """The performance features of SymbolicEnsemble: the per-round time limit (real Operon fits), the
-traced per-member prediction graphs, and the shape of scripts/bench.py's output (tiny mode)."""
+traced per-member prediction graphs inside the model, and scripts/bench.py's output (tiny mode)."""
 import copy
 import json
 import os
@@ -13,7 +13,8 @@ import torch
 
 from conftest import TINY_OPERON, toy_transitions
 from mbrl_symbolic import SymbolicEnsemble
-from mbrl_symbolic.models.expression import Expression
+from mbrl_symbolic.checks import ConfigError
+from mbrl_symbolic.expression import Expression
 
 BENCH = Path(__file__).resolve().parents[1] / "scripts" / "bench.py"
 # A search that would run for minutes: only the time limit can stop it.
@@ -62,7 +63,7 @@ def test_a_limit_that_does_not_bind_changes_nothing():
 
 @pytest.mark.parametrize("limit", [-1, 0, float("nan"), float("inf"), "10", True])
 def test_bad_time_limits_are_explained(limit):
-    with pytest.raises(ValueError, match="fit_time_limit must be a positive number of seconds"):
+    with pytest.raises(ConfigError, match="fit_time_limit must be a positive number of seconds"):
         ensemble(TINY_OPERON, fit_time_limit=limit)
 
 
@@ -80,15 +81,6 @@ def fitted():
     ens.update(x, target=y)
     ens.forward(torch.zeros(1, 2), use_propagation=False)
     return ens
-
-
-@pytest.mark.parametrize("batch", [1, 5, 333])
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_traced_members_match_their_closures_at_any_batch_size(fitted, batch, dtype):
-    x = torch.randn(batch, 2, dtype=dtype)
-    c = fitted.constants.to(dtype)
-    for m in range(fitted.num_members):
-        torch.testing.assert_close(fitted._member_fn(m, x)(x, c), fitted._programs[m](x, c))
 
 
 def test_traced_graphs_are_rebuilt_for_new_expressions_and_copies(fitted):

@@ -4,6 +4,7 @@ import csv
 import json
 
 import pytest
+import sympy
 
 from conftest import TINY_OPERON_OVERRIDES, results_csv, run_cli
 
@@ -73,10 +74,11 @@ def test_symbolic_pets_on_mujoco_inverted_pendulum(tmp_path):
             "overrides.cem_population_size=40", "overrides.planning_horizon=5", "overrides.cem_num_iters=2",
             "algorithm.num_particles=4", *TINY_OPERON_OVERRIDES]
     _check(run_cli(args, tmp_path))
-    run_dir, rows = _rows(tmp_path)
+    run_dir, _ = _rows(tmp_path)
     report = json.loads((run_dir / "equations.json").read_text())
     assert len(report["members"][0]["equations"]) == 5  # 4 next-state equations and the reward
-    assert all(float(r["episode_reward"]) >= 1 for r in rows)
+    # The env pays exactly 1 per step: every member learned that law, not a fit to noise.
+    assert all(float(sympy.sympify(m["equations"]["reward"])) == 1.0 for m in report["members"])
 
 
 def test_stock_gaussian_mlp_pets_on_cartpole(tmp_path):

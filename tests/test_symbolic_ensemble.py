@@ -9,12 +9,14 @@ import sympy
 import torch
 
 import mbrl.models
+import mbrl.types
 import mbrl.util.common
 from mbrl.util.replay_buffer import ReplayBuffer
 
 from conftest import TINY_OPERON, toy_transitions
 from mbrl_symbolic import ModelFileError, SymbolicEnsemble
-from mbrl_symbolic.models.symbolic_ensemble import MODEL_FNAME
+from mbrl_symbolic.checks import ConfigError
+from mbrl_symbolic.persistence import MODEL_FNAME
 from mbrl_symbolic.regressors import SINDyRegressor
 
 
@@ -29,6 +31,7 @@ class CountingSINDy(SINDyRegressor):
 
 
 COUNTING = {"_target_": "test_symbolic_ensemble.CountingSINDy", "degree": 2, "n_frequencies": 1}
+SINDY = {"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 2, "n_frequencies": 1}
 
 
 def make_model(regressor=None, ensemble_size=4, propagation="random_model", seed=0, num_elites=2):
@@ -81,38 +84,84 @@ def test_elites_are_set_by_the_trainer(trained):
     assert len(elites) == 2 and len(set(elites)) == 2
 
 
-def test_forward_shapes_for_every_propagation_method(trained):
+# Member m trains on targets with noise NOISE[m]: the current fit ranks them 0, 2, 1, 3.
+NOISE = [0.0, 0.3, 0.1, 0.6]
+
+
+def _law(s, a):
+    """A law the SINDy adapter represents exactly: s' = s + a, r = 0.5 s - a^2."""
+    return s + a, 0.5 * s - a**2
+
+
+def _batches(n, seed):
+    rng = np.random.default_rng(seed)
+    s, a = rng.uniform(-1, 1, (n, 1)), rng.uniform(-1, 1, (n, 1))
+    next_s, r = _law(s, a)
+    members = len(NOISE)
+    noisy_r = r[None, :, 0] + np.array(NOISE)[:, None] * rng.standard_normal((members, n))
+    train = mbrl.types.TransitionBatch(*(np.repeat(v[None], members, 0) for v in (s, a, next_s)),
+                                       noisy_r, np.zeros((members, n), bool), np.zeros((members, n), bool))
+    val = mbrl.types.TransitionBatch(s, a, next_s, r[:, 0], np.zeros(n, bool), np.zeros(n, bool))
+    return [train], [val]
+
+
+def _previous_round(model, quality):
+    """Sets the previous round's expressions: member m's reward is the law plus quality[m]."""
+    state = model.model.get_extra_state()
+    law = [["add"], ["mul"], ["const", 0.5], ["var", 0], ["neg"], ["mul"], ["var", 1], ["var", 1]]
+    state["members"] = [[[["var", 1]], [["add"], ["const", q]] + law] for q in quality]
+    model.model.set_extra_state(state)
+
+
+@pytest.mark.parametrize("previous", [None, [3e-3, 1e-3, 2e-3, 0.0]])
+def test_elites_are_the_best_current_members_whatever_the_previous_round_scored(previous):
+    model = make_model(SINDY, ensemble_size=len(NOISE), num_elites=2)
+    if previous is not None:  # better than this round's fits, and ranked the other way round
+        _previous_round(model, previous)
+    train, val = _batches(60, seed=0)
+    trainer = mbrl.models.ModelTrainer(model, optim_lr=1e-3)
+    trainer.train(train, val, num_epochs=3, patience=2)
+    scores = trainer.evaluate(val)  # the current expressions on the trainer's evaluation data
+    assert sorted(scores.tolist()) == scores[[0, 2, 1, 3]].tolist()  # the members clearly differ
+    assert model.model.elite_models == [0, 2]
+
+
+def _constant_members(ens, elites):
+    """Member m predicts the constants (10 m, 10 m + 1): every row shows which member made it."""
+    state = ens.get_extra_state()
+    state["members"] = [[[["const", 10.0 * m + o]] for o in range(ens.out_size)] for m in range(ens.num_members)]
+    state["elite_models"] = list(elites)
+    state["output_low"], state["output_high"] = [-1e3] * ens.out_size, [1e3] * ens.out_size
+    ens.set_extra_state(state)
+    return ens
+
+
+@pytest.mark.parametrize("method", [None, "random_model", "fixed_model", "expectation"])
+def test_each_row_comes_from_its_member(method):
+    elites = [2, 0, 3]
+    ens = _constant_members(SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON,
+                                             ensemble_size=4, propagation_method=method), elites)
+    x = torch.randn(50, 2)
+    positions = ens.sample_propagation_indices(50, torch.Generator().manual_seed(3))
+    out = ens.forward(x, rng=torch.Generator().manual_seed(3), propagation_indices=positions)[0].detach()
+    if method is None:
+        expected = torch.stack([torch.tensor([10.0 * m, 10.0 * m + 1]).expand(50, 2) for m in range(4)])
+    elif method == "expectation":
+        expected = torch.tensor([10.0 * np.mean(elites), 10.0 * np.mean(elites) + 1]).float().expand(50, 2)
+    else:  # random_model draws the same positions from the same generator state
+        member = torch.tensor(elites)[positions].float()
+        expected = torch.stack([10 * member, 10 * member + 1], dim=1)
+        assert len(set(positions.tolist())) == 3
+    torch.testing.assert_close(out, expected)
+
+
+def test_forward_shapes(trained):
     ens = trained.model
-    x = torch.randn(30, 2)
     ens.set_propagation_method(None)
-    assert ens.forward(x)[0].shape == (4, 30, 2)
+    assert ens.forward(torch.randn(30, 2))[0].shape == (4, 30, 2)
     assert ens.forward(torch.randn(4, 30, 2))[0].shape == (4, 30, 2)
-    per_member = ens.forward(x)[0]
-    for method in ("random_model", "fixed_model", "expectation"):
-        ens.set_propagation_method(method)
-        state = trained.reset(torch.zeros(30, 1), rng=torch.Generator().manual_seed(0))
-        out = ens.forward(x, rng=torch.Generator().manual_seed(1), propagation_indices=state["propagation_indices"])[0]
-        assert out.shape == (30, 2)
-        elite_out = per_member[ens.elite_models]
-        if method == "expectation":
-            torch.testing.assert_close(out, elite_out.mean(0))
-        else:  # every row comes from one elite member, never from a non-elite one
-            match = (elite_out - out[None]).abs().amax(-1) < 1e-6
-            assert match.any(0).all()
     ens.set_propagation_method("random_model")
-
-
-def test_fixed_model_uses_the_indices_of_reset(trained):
-    ens = trained.model
-    ens.set_propagation_method("fixed_model")
-    x = torch.randn(40, 2)
-    state = trained.reset(torch.zeros(40, 1), rng=torch.Generator().manual_seed(0))
-    first = ens.forward(x, propagation_indices=state["propagation_indices"])[0]
-    again = ens.forward(x, propagation_indices=state["propagation_indices"])[0]
-    torch.testing.assert_close(first, again)
-    with pytest.raises(ValueError, match="propagation_indices"):
-        ens.forward(x)
-    ens.set_propagation_method("random_model")
+    assert ens.forward(torch.randn(30, 2))[0].shape == (30, 2)
 
 
 def test_model_env_plans_through_the_wrapper(trained):
@@ -165,13 +214,58 @@ def test_float64_inputs_give_float64_outputs(trained):
     assert out.dtype == torch.float64
 
 
+def test_to_moves_the_model_and_everything_it_builds_later():
+    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=SINDY, ensemble_size=2)
+    state = ens.get_extra_state()
+    state["members"][0][0] = [["mul"], ["const", 2.0], ["var", 1]]
+    ens.to("meta")  # a device that exists on every machine
+    assert ens.device == torch.device("meta")
+    ens.set_extra_state(state)  # new expressions, as after a refit or a load: new constants
+    assert ens.constants.device.type == "meta" and ens.guard.output_low.device.type == "meta"
+    assert ens.sample_propagation_indices(5).device.type == "meta"
+
+
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
-def test_runs_on_cuda(trained):
+def test_runs_on_cuda_and_refits_there():
+    model = make_model(ensemble_size=2, num_elites=1)
+    train_round(model, make_buffer(60))
     x = torch.randn(50, 2)
-    cpu = trained.model.forward(x, use_propagation=False)[0]
-    gpu = copy.deepcopy(trained.model).to("cuda")
-    gpu.device = torch.device("cuda")
-    torch.testing.assert_close(gpu.forward(x.cuda(), use_propagation=False)[0].cpu(), cpu, rtol=1e-5, atol=1e-6)
+    cpu = model.model.forward(x, use_propagation=False)[0]
+    gpu = copy.deepcopy(model).to("cuda")
+    torch.testing.assert_close(gpu.model.forward(x.cuda(), use_propagation=False)[0].cpu(), cpu, rtol=1e-5, atol=1e-6)
+    gpu.device = torch.device("cuda")  # the wrapper's own device attribute
+    train_round(gpu, make_buffer(80, seed=1))
+    assert gpu.model.constants.device.type == "cuda"
+    assert gpu.model.forward(x.cuda())[0].device.type == "cuda"
+
+
+@pytest.mark.parametrize("target_is_delta, no_delta_list, expected", [
+    (True, [], ["x + 10.0", "v + 11.0"]),
+    (True, [1], ["x + 10.0", "11.0"]),
+    (False, [], ["10.0", "11.0"]),
+])
+def test_equations_know_which_outputs_are_deltas(target_is_delta, no_delta_list, expected):
+    ens = _constant_members(SymbolicEnsemble(in_size=3, out_size=2, device="cpu", regressor=TINY_OPERON,
+                                             ensemble_size=2, learned_rewards=False, obs_names=["x", "v"],
+                                             act_names=["f"], target_is_delta=target_is_delta,
+                                             no_delta_list=no_delta_list), [1, 0])
+    eqs = ens.equations()  # the best elite, member 1: constants 10 and 11
+    assert [str(e.lhs) for e in eqs] == ["x'", "v'"]
+    assert [e.rhs for e in eqs] == [sympy.sympify(t) for t in expected]
+
+
+def test_processed_observations_are_named_as_what_they_are():
+    ens = SymbolicEnsemble(in_size=4, out_size=2, device="cpu", regressor=TINY_OPERON, ensemble_size=1,
+                           learned_rewards=False, obs_names=["x", "v"], obs_process_fn="mbrl.env.some_fn")
+    state = ens.get_extra_state()
+    state["members"] = [[[["var", 2]], [["var", 3]]]]
+    ens.set_extra_state(state)
+    assert [str(e) for e in ens.equations()] == ["Eq(x', u_2 + x)", "Eq(v', u_3 + v)"]
+
+
+def test_normalised_inputs_are_refused():
+    with pytest.raises(ConfigError, match="algorithm.normalize=true"):
+        SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON, normalized_inputs=True)
 
 
 def test_equations_are_next_state_equations_in_raw_variables(trained):
@@ -258,12 +352,11 @@ def test_non_finite_predictions_are_guarded_and_counted(trained):
            [["exp"], ["exp"], ["exp"], ["mul"], ["const", 30.0], ["var", 1]]]
     state["members"] = [bad for _ in state["members"]]
     ens.set_extra_state(state)
-    ens.nonfinite_outputs.zero_()
+    ens.guard.nonfinite_outputs.zero_()
     x = torch.tensor([[1.0, 1.0], [-2.0, 0.5]])
     out = ens.forward(x, use_propagation=False)[0]
-    assert torch.isfinite(out).all()
-    assert int(ens.nonfinite_outputs) == 4 * 2 * 2
-    assert (out <= ens.output_high.float()).all() and (out >= ens.output_low.float()).all()
+    torch.testing.assert_close(out, ens.guard.output_fallback.float().expand(4, 2, 2))
+    assert int(ens.guard.nonfinite_outputs) == 4 * 2 * 2
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -271,17 +364,17 @@ def test_non_finite_predictions_are_guarded_and_counted(trained):
     ({"num_elites": 9}, "num_elites=9 exceeds"),
     ({"propagation_method": "ts_inf"}, "propagation_method='ts_inf'"),
     ({"regressor": dict(TINY_OPERON, allowed_symbols="add,mul,frobnicate")}, "unknown symbol.*frobnicate"),
-    ({"regressor": {"_target_": "no.such.Regressor"}}, "cannot build no.such.Regressor"),
-    ({"regressor": {"_target_": "builtins.dict"}}, "has no fit"),
-    ({"regressor": {"population_size": 10}}, "needs a _target_"),
-    ({"regressor": dict(TINY_OPERON, max_evaluations=-5)}, "max_evaluations must be a positive"),
     ({"out_size": 5}, "do not describe"),
     ({"obs_names": ["s", "t"]}, "obs_names must list 1"),
+    ({"obs_names": ["s"], "act_names": ["s"]}, "must not share a name"),
+    ({"output_clip_margin": 0}, "output_clip_margin must be > 0"),
+    ({"fit_time_limit": -1}, "fit_time_limit must be a positive number"),
+    ({"deterministic": False}, "deterministic"),
 ])
 def test_bad_configuration_is_explained(kwargs, message):
     args = dict(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON, num_elites=2)
     args.update(kwargs)
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ConfigError, match=message):
         SymbolicEnsemble(**args)
 
 

@@ -25,6 +25,10 @@ dynamics_model:
   # max_time comes from what is left of it. A safety net far above a normal round (about 15 s for
   # CartPole at 200 transitions); null for no limit.
   fit_time_limit: ${oc.select:overrides.symbolic_fit_time_limit,900}
+  # What MBRL-lib's wrapper does to the inputs: the model refuses normalised inputs (it standardises
+  # itself) and names processed observations u_0, u_1, ... in its equations.
+  normalized_inputs: ${algorithm.normalize}
+  obs_process_fn: ${oc.select:overrides.obs_process_fn,null}
 
 # The ensemble standardises inputs itself and folds that back into its equations, which are
 # therefore in the environment's raw variables; the wrapper must not normalise a second time.

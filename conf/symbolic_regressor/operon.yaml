@@ -1,7 +1,8 @@
 # @package dynamics_model.regressor
-# Operon (pyoperon's scikit-learn estimator); random_state is set per fit by the ensemble.
+# Operon: pyoperon's scikit-learn estimator, with its result as an Expression (same parameters);
+# random_state is set per fit by the ensemble.
 # Operators and budgets can be set per environment in an overrides file (`symbolic_<key>`).
-_target_: pyoperon.sklearn.SymbolicRegressor
+_target_: mbrl_symbolic.regressors.OperonRegressor
 allowed_symbols: ${oc.select:overrides.symbolic_allowed_symbols,'add,sub,mul,div,constant,variable,sin,cos'}
 population_size: ${oc.select:overrides.symbolic_population_size,1000}
 generations: ${oc.select:overrides.symbolic_generations,1000}

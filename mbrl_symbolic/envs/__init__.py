@@ -6,6 +6,8 @@ import gymnasium as gym
 import numpy as np
 import omegaconf
 
+from mbrl_symbolic.checks import ConfigError
+
 from .toy_1d import Toy1DEnv, toy_1d_reward
 
 TOY_1D_ID = "mbrl_symbolic/Toy1D-v0"
@@ -29,8 +31,6 @@ def make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Cal
     """
     import mbrl.env
     import mbrl.util.env
-
-    from ..config import ConfigError
 
     try:
         return mbrl.util.env.EnvHandler.make_env(cfg)

@@ -1,5 +1,8 @@
-"""World models: symbolic expressions and the ensemble that runs them inside MBRL-lib."""
-from .expression import Expression, ExpressionError
-from .symbolic_ensemble import ModelFileError, SymbolicEnsemble
+"""World models inside MBRL-lib: the symbolic ensemble."""
+from mbrl_symbolic._compat import check_stack
 
-__all__ = ["Expression", "ExpressionError", "ModelFileError", "SymbolicEnsemble"]
+check_stack()  # before mbrl is imported: a broken stack gets one message naming the fix
+
+from .symbolic_ensemble import SymbolicEnsemble  # noqa: E402
+
+__all__ = ["SymbolicEnsemble"]

@@ -4,7 +4,8 @@ from typing import List, Optional
 import numpy as np
 import pysindy
 
-from mbrl_symbolic.models.expression import Expression, Node
+from mbrl_symbolic.checks import ConfigError
+from mbrl_symbolic.expression import Expression, Node
 
 
 class SINDyRegressor:
@@ -33,18 +34,20 @@ class SINDyRegressor:
         max_iter: int = 20,
         random_state: Optional[int] = None,
     ):
-        if degree < 1 or n_frequencies < 0 or threshold < 0 or alpha < 0 or max_iter < 1:
-            raise ValueError(
-                "SINDyRegressor needs degree >= 1, n_frequencies >= 0, threshold >= 0, "
-                f"alpha >= 0 and max_iter >= 1; got degree={degree}, n_frequencies={n_frequencies}, "
-                f"threshold={threshold}, alpha={alpha}, max_iter={max_iter}."
-            )
         self.degree = degree
         self.n_frequencies = n_frequencies
         self.threshold = threshold
         self.alpha = alpha
         self.max_iter = max_iter
         self.random_state = random_state
+
+    def check_params(self) -> None:
+        """Raises :class:`ConfigError` for settings STLSQ cannot use."""
+        if self.degree < 1 or self.n_frequencies < 0 or self.threshold < 0 or self.alpha < 0 or self.max_iter < 1:
+            raise ConfigError(
+                "SINDyRegressor needs degree >= 1, n_frequencies >= 0, threshold >= 0, alpha >= 0 and "
+                f"max_iter >= 1; got degree={self.degree}, n_frequencies={self.n_frequencies}, "
+                f"threshold={self.threshold}, alpha={self.alpha}, max_iter={self.max_iter}.")
 
     def _features(self, X: np.ndarray) -> np.ndarray:
         blocks = [self.poly_.transform(X)]
@@ -53,6 +56,7 @@ class SINDyRegressor:
         return np.asarray(np.hstack(blocks))  # plain ndarray, not pysindy's AxesArray
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> "SINDyRegressor":
+        self.check_params()
         X = np.asarray(X, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64).reshape(-1)
         n_inputs = X.shape[1]

@@ -1,96 +1,27 @@
-"""One learned equation as a data structure: validated, serialisable, evaluable in torch and sympy.
+"""One learned equation as a data structure: validated, serialisable and transformable.
 
 An :class:`Expression` is a tree stored as a list of nodes in prefix order. A node is
 ``("var", j)`` (input column ``j``), ``("const", c)`` (a float) or ``(op,)`` with ``op`` one of
 :data:`OPERATORS`. This list is also the file format: it is read back by
 :meth:`Expression.from_json`, which checks every node and never evaluates a string.
+
+The module depends on nothing but the standard library: evaluation in torch lives in
+:mod:`mbrl_symbolic.evaluation`, the sympy form in :mod:`mbrl_symbolic.equations`. Operator
+semantics follow Operon's (the default regressor), so that compiled expressions reproduce
+``pyoperon``'s own predictions.
 """
 import math
 from dataclasses import dataclass
-from typing import Callable, Dict, List, Sequence, Tuple, Union
-
-import sympy
-import torch
+from typing import Dict, List, Sequence, Tuple, Union
 
 Node = Tuple[Union[str, int, float], ...]
 
-# Semantics follow Operon's (the default backend), so that compiled expressions reproduce
-# `pyoperon.sklearn.SymbolicRegressor.predict`.
-_TORCH_UNARY: Dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
-    "neg": torch.neg,
-    "abs": torch.abs,
-    "acos": torch.acos,
-    "asin": torch.asin,
-    "atan": torch.atan,
-    "cbrt": lambda a: torch.sign(a) * torch.abs(a).pow(1.0 / 3.0),
-    "ceil": torch.ceil,
-    "cos": torch.cos,
-    "cosh": torch.cosh,
-    "exp": torch.exp,
-    "floor": torch.floor,
-    "log": torch.log,
-    "logabs": lambda a: torch.log(torch.abs(a)),
-    "log1p": torch.log1p,
-    "sin": torch.sin,
-    "sinh": torch.sinh,
-    "sqrt": torch.sqrt,
-    "sqrtabs": lambda a: torch.sqrt(torch.abs(a)),
-    "square": torch.square,
-    "tan": torch.tan,
-    "tanh": torch.tanh,
-}
-_TORCH_BINARY: Dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
-    "add": torch.add,
-    "sub": torch.sub,
-    "mul": torch.mul,
-    "div": torch.div,
-    "aq": lambda a, b: a / torch.sqrt(1.0 + b * b),
-    "pow": torch.pow,
-    "powabs": lambda a, b: torch.pow(torch.abs(a), b),
-    "fmin": torch.fmin,
-    "fmax": torch.fmax,
-}
-_SYMPY_UNARY: Dict[str, Callable[[sympy.Expr], sympy.Expr]] = {
-    "neg": lambda a: -a,
-    "abs": sympy.Abs,
-    "acos": sympy.acos,
-    "asin": sympy.asin,
-    "atan": sympy.atan,
-    "cbrt": lambda a: sympy.sign(a) * sympy.Abs(a) ** sympy.Rational(1, 3),
-    "ceil": sympy.ceiling,
-    "cos": sympy.cos,
-    "cosh": sympy.cosh,
-    "exp": sympy.exp,
-    "floor": sympy.floor,
-    "log": sympy.log,
-    "logabs": lambda a: sympy.log(sympy.Abs(a)),
-    "log1p": lambda a: sympy.log(1 + a),
-    "sin": sympy.sin,
-    "sinh": sympy.sinh,
-    "sqrt": sympy.sqrt,
-    "sqrtabs": lambda a: sympy.sqrt(sympy.Abs(a)),
-    "square": lambda a: a**2,
-    "tan": sympy.tan,
-    "tanh": sympy.tanh,
-}
-_SYMPY_BINARY: Dict[str, Callable[[sympy.Expr, sympy.Expr], sympy.Expr]] = {
-    "add": lambda a, b: a + b,
-    "sub": lambda a, b: a - b,
-    "mul": lambda a, b: a * b,
-    "div": lambda a, b: a / b,
-    "aq": lambda a, b: a / sympy.sqrt(1 + b**2),
-    "pow": lambda a, b: a**b,
-    "powabs": lambda a, b: sympy.Abs(a) ** b,
-    "fmin": sympy.Min,
-    "fmax": sympy.Max,
-}
+UNARY = ("neg", "abs", "acos", "asin", "atan", "cbrt", "ceil", "cos", "cosh", "exp", "floor", "log", "logabs",
+         "log1p", "sin", "sinh", "sqrt", "sqrtabs", "square", "tan", "tanh")
+# ``aq`` is the analytic quotient a / sqrt(1 + b^2); ``powabs`` is |a|^b.
+BINARY = ("add", "sub", "mul", "div", "aq", "pow", "powabs", "fmin", "fmax")
 
-ARITY: Dict[str, int] = {
-    **{op: 1 for op in _TORCH_UNARY},
-    **{op: 2 for op in _TORCH_BINARY},
-    "var": 0,
-    "const": 0,
-}
+ARITY: Dict[str, int] = {**{op: 1 for op in UNARY}, **{op: 2 for op in BINARY}, "var": 0, "const": 0}
 OPERATORS = tuple(sorted(set(ARITY) - {"var", "const"}))
 # Far above any useful equation; they bound the work (and the recursion) a hostile file can cause.
 MAX_NODES = 10_000
@@ -158,57 +89,6 @@ class Expression:
         values = iter(values)
         nodes = tuple(("const", float(next(values))) if n[0] == "const" else n for n in self.nodes)
         return Expression(nodes, self.n_inputs)
-
-    # ------------------------------------------------------------------ evaluation
-    def compile(self, constant_offset: int) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
-        """Returns ``f(x, c)``: ``x`` of shape (B, n_inputs), ``c`` the flat constant vector in
-        which this expression's constants start at ``constant_offset``; output shape (B,)."""
-        stack: List[Callable] = []
-        position = constant_offset + len(self.constants)
-        for node in reversed(self.nodes):
-            op = node[0]
-            if op == "var":
-                stack.append(_var_fn(int(node[1])))
-            elif op == "const":
-                position -= 1
-                stack.append(_const_fn(position))
-            elif ARITY[op] == 1:
-                stack.append(_unary_fn(_TORCH_UNARY[op], stack.pop()))
-            else:
-                left = stack.pop()
-                stack.append(_binary_fn(_TORCH_BINARY[op], left, stack.pop()))
-        return stack[0]
-
-    def to_sympy(self, symbols: Sequence[sympy.Symbol]) -> sympy.Expr:
-        stack: List[sympy.Expr] = []
-        for node in reversed(self.nodes):
-            op = node[0]
-            if op == "var":
-                stack.append(symbols[int(node[1])])
-            elif op == "const":
-                stack.append(sympy.Float(float(node[1])))
-            elif ARITY[op] == 1:
-                stack.append(_SYMPY_UNARY[op](stack.pop()))
-            else:
-                left = stack.pop()
-                stack.append(_SYMPY_BINARY[op](left, stack.pop()))
-        return stack[0]
-
-
-def _var_fn(j: int):
-    return lambda x, c: x[:, j]
-
-
-def _const_fn(k: int):
-    return lambda x, c: c[k].expand(x.shape[0])
-
-
-def _unary_fn(fn, a):
-    return lambda x, c: fn(a(x, c))
-
-
-def _binary_fn(fn, a, b):
-    return lambda x, c: fn(a(x, c), b(x, c))
 
 
 def _validate(nodes: Tuple[Node, ...], n_inputs: int) -> None:

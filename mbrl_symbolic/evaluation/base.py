@@ -1,0 +1,40 @@
+"""The evaluator protocol: how an ensemble's ``[member][output]`` expressions become tensors."""
+import abc
+from typing import List, Sequence
+
+import torch
+
+from mbrl_symbolic.expression import Expression
+
+
+class Evaluator(abc.ABC):
+    """Evaluates fixed ``[member][output]`` expressions for a flat constant vector.
+
+    The expressions' constants, member by member and output by output in prefix order, form one
+    flat vector of length ``n_constants``; it is passed to every call (the ensemble owns it as an
+    ``nn.Parameter``), so outputs are differentiable in inputs and constants alike.
+
+    Args:
+        members (sequence of sequences of Expression): ``members[m][o]``, all over the same inputs.
+    """
+
+    def __init__(self, members: Sequence[Sequence[Expression]]):
+        self.members = [list(row) for row in members]
+        self.n_inputs = self.members[0][0].n_inputs
+        self.n_outputs = len(self.members[0])
+        self.initial_constants: List[float] = [c for row in self.members for e in row for c in e.constants]
+        self.n_constants = len(self.initial_constants)
+
+    @abc.abstractmethod
+    def member(self, m: int, x: torch.Tensor, constants: torch.Tensor) -> torch.Tensor:
+        """Member ``m`` on rows ``x`` of shape (B, n_inputs): outputs of shape (B, n_outputs)."""
+
+    def routed(self, members: Sequence[int], x: torch.Tensor, constants: torch.Tensor,
+               positions: torch.Tensor) -> torch.Tensor:
+        """Row ``i`` of ``x`` (B, n_inputs) through member ``members[positions[i]]``: (B, n_outputs)."""
+        out = x.new_zeros(x.shape[0], self.n_outputs)
+        for k, m in enumerate(members):
+            rows = (positions == k).nonzero().squeeze(1)
+            if rows.numel():
+                out = out.index_copy(0, rows, self.member(m, x[rows], constants))
+        return out

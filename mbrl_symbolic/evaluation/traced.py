@@ -1,0 +1,128 @@
+"""Expressions as torch closures, one TorchScript-traced graph per member, device and dtype."""
+import warnings
+from typing import Callable, Dict, List, Sequence, Tuple
+
+import torch
+
+from mbrl_symbolic.expression import ARITY, BINARY, UNARY, Expression
+
+from .base import Evaluator
+
+Program = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+TORCH_UNARY: Dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
+    "neg": torch.neg,
+    "abs": torch.abs,
+    "acos": torch.acos,
+    "asin": torch.asin,
+    "atan": torch.atan,
+    "cbrt": lambda a: torch.sign(a) * torch.abs(a).pow(1.0 / 3.0),
+    "ceil": torch.ceil,
+    "cos": torch.cos,
+    "cosh": torch.cosh,
+    "exp": torch.exp,
+    "floor": torch.floor,
+    "log": torch.log,
+    "logabs": lambda a: torch.log(torch.abs(a)),
+    "log1p": torch.log1p,
+    "sin": torch.sin,
+    "sinh": torch.sinh,
+    "sqrt": torch.sqrt,
+    "sqrtabs": lambda a: torch.sqrt(torch.abs(a)),
+    "square": torch.square,
+    "tan": torch.tan,
+    "tanh": torch.tanh,
+}
+TORCH_BINARY: Dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
+    "add": torch.add,
+    "sub": torch.sub,
+    "mul": torch.mul,
+    "div": torch.div,
+    "aq": lambda a, b: a / torch.sqrt(1.0 + b * b),
+    "pow": torch.pow,
+    "powabs": lambda a, b: torch.pow(torch.abs(a), b),
+    "fmin": torch.fmin,
+    "fmax": torch.fmax,
+}
+assert set(TORCH_UNARY) == set(UNARY) and set(TORCH_BINARY) == set(BINARY)
+
+
+def compile_expression(expr: Expression, constant_offset: int) -> Program:
+    """Returns ``f(x, c)``: ``x`` of shape (B, n_inputs), ``c`` the flat constant vector in which
+    this expression's constants start at ``constant_offset``; output shape (B,)."""
+    stack: List[Program] = []
+    position = constant_offset + len(expr.constants)
+    for node in reversed(expr.nodes):
+        op = node[0]
+        if op == "var":
+            stack.append(_var_fn(int(node[1])))
+        elif op == "const":
+            position -= 1
+            stack.append(_const_fn(position))
+        elif ARITY[op] == 1:
+            stack.append(_unary_fn(TORCH_UNARY[op], stack.pop()))
+        else:
+            left = stack.pop()
+            stack.append(_binary_fn(TORCH_BINARY[op], left, stack.pop()))
+    return stack[0]
+
+
+class TracedEvaluator(Evaluator):
+    """Each member's outputs as one closure ``(x, c) -> (B, n_outputs)``, traced with TorchScript on
+    first use per device and dtype: the trace runs the same torch ops without the closures'
+    per-node Python calls (about twice as fast for the planner's batches on CPU). Works on any
+    device and dtype and keeps gradients."""
+
+    def __init__(self, members: Sequence[Sequence[Expression]]):
+        super().__init__(members)
+        self._programs: List[Program] = []
+        offset = 0
+        for row in self.members:
+            outputs = []
+            for expr in row:
+                outputs.append(compile_expression(expr, offset))
+                offset += len(expr.constants)
+            self._programs.append(_stacked(outputs))
+        self._traced: Dict[Tuple[int, torch.device, torch.dtype], Program] = {}
+
+    def member(self, m: int, x: torch.Tensor, constants: torch.Tensor) -> torch.Tensor:
+        key = (m, x.device, x.dtype)
+        fn = self._traced.get(key)
+        if fn is None:
+            example = (torch.zeros(2, self.n_inputs, dtype=x.dtype, device=x.device),
+                       constants.detach().to(x.device, x.dtype))
+            with warnings.catch_warnings():
+                # torch 2.13 marks jit.trace deprecated; it still is the fastest CPU path here.
+                warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                warnings.simplefilter("ignore", DeprecationWarning)
+                fn = torch.jit.trace(self._programs[m], example, check_trace=False)
+            self._traced[key] = fn
+        return fn(x, constants.to(x.dtype))
+
+    def untraced(self, m: int, x: torch.Tensor, constants: torch.Tensor) -> torch.Tensor:
+        """Member ``m`` through its closures, without tracing (the reference for the traces)."""
+        return self._programs[m](x, constants.to(x.dtype))
+
+    def __getstate__(self):
+        # Traced graphs do not pickle or deep-copy; they are rebuilt on first use.
+        return {**self.__dict__, "_traced": {}}
+
+
+def _stacked(programs: List[Program]) -> Program:
+    return lambda x, c: torch.stack([f(x, c) for f in programs], dim=-1)
+
+
+def _var_fn(j: int) -> Program:
+    return lambda x, c: x[:, j]
+
+
+def _const_fn(k: int) -> Program:
+    return lambda x, c: c[k].expand(x.shape[0])
+
+
+def _unary_fn(fn, a: Program) -> Program:
+    return lambda x, c: fn(a(x, c))
+
+
+def _binary_fn(fn, a: Program, b: Program) -> Program:
+    return lambda x, c: fn(a(x, c), b(x, c))
