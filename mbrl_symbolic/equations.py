@@ -1,11 +1,14 @@
-"""Expressions as equations a researcher reads: sympy, LaTeX and Markdown."""
+"""Expressions as equations a researcher reads: sympy (both ways), LaTeX and Markdown."""
+import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import sympy
+from sympy.codegen.cfunctions import log1p
 
 from mbrl_symbolic.checks import ConfigError, check_names
-from mbrl_symbolic.expression import ARITY, BINARY, UNARY, Expression
+from mbrl_symbolic.expression import ARITY, BINARY, UNARY, Expression, ExpressionError, Node
+from mbrl_symbolic.variable_names import known_names
 
 SYMPY_UNARY: Dict[str, Callable[[sympy.Expr], sympy.Expr]] = {
     "neg": lambda a: -a,
@@ -21,7 +24,7 @@ SYMPY_UNARY: Dict[str, Callable[[sympy.Expr], sympy.Expr]] = {
     "floor": sympy.floor,
     "log": sympy.log,
     "logabs": lambda a: sympy.log(sympy.Abs(a)),
-    "log1p": lambda a: sympy.log(1 + a),
+    "log1p": log1p,  # sympy's log(1 + a) would lose a tiny a
     "sin": sympy.sin,
     "sinh": sympy.sinh,
     "sqrt": sympy.sqrt,
@@ -44,8 +47,10 @@ SYMPY_BINARY: Dict[str, Callable[[sympy.Expr, sympy.Expr], sympy.Expr]] = {
 assert set(SYMPY_UNARY) == set(UNARY) and set(SYMPY_BINARY) == set(BINARY)
 
 
-def to_sympy(expr: Expression, symbols: Sequence[sympy.Symbol]) -> sympy.Expr:
-    """``expr`` with input ``j`` replaced by ``symbols[j]``."""
+def to_sympy(expr: Expression, symbols: Sequence[sympy.Symbol], real: bool = False) -> sympy.Expr:
+    """``expr`` with input ``j`` replaced by ``symbols[j]``. With ``real``, a constant sub-tree
+    whose value is not a finite real number (``acos(2)``, ``1/0``) raises :class:`ExpressionError`,
+    since sympy would go on over the complex numbers where torch gives NaN or inf."""
     stack: List[sympy.Expr] = []
     for node in reversed(expr.nodes):
         op = node[0]
@@ -58,7 +63,161 @@ def to_sympy(expr: Expression, symbols: Sequence[sympy.Symbol]) -> sympy.Expr:
         else:
             left = stack.pop()
             stack.append(SYMPY_BINARY[op](left, stack.pop()))
+        if real and stack[-1].is_number and not (stack[-1].is_extended_real and stack[-1].is_finite):
+            raise ExpressionError(f"{stack[-1]} is not a finite real number")
     return stack[0]
+
+
+_FROM_SYMPY_UNARY = {sympy.sin: "sin", sympy.cos: "cos", sympy.tan: "tan", sympy.asin: "asin", sympy.acos: "acos",
+                     sympy.atan: "atan", sympy.sinh: "sinh", sympy.cosh: "cosh", sympy.tanh: "tanh",
+                     sympy.exp: "exp", sympy.log: "log", sympy.Abs: "abs", sympy.ceiling: "ceil",
+                     sympy.floor: "floor", log1p: "log1p"}
+
+
+def from_sympy(expr: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> Expression:
+    """The :class:`Expression` of a sympy expression over ``symbols`` (input ``j`` is
+    ``symbols[j]``), with the same values wherever both are real. Raises :class:`ExpressionError`
+    for what has no node form (an unknown function or symbol, a complex or infinite number)."""
+    index = {s: j for j, s in enumerate(symbols)}
+    nodes: List[Node] = []
+
+    def chain(op: str, parts: List[Callable[[], None]]) -> None:
+        nodes.extend([(op,)] * (len(parts) - 1))
+        for part in parts:
+            part()
+
+    def emit(e: sympy.Expr) -> None:
+        if e.is_Symbol:
+            if e not in index:
+                raise ExpressionError(f"unknown symbol {e}")
+            nodes.append(("var", index[e]))
+        elif e.is_number:
+            try:
+                value = float(e)
+            except TypeError as error:  # e.g. a complex constant
+                raise ExpressionError(f"{e} is not a real number") from error
+            if not math.isfinite(value):
+                raise ExpressionError(f"{e} is not a finite number")
+            nodes.append(("const", value))
+        elif isinstance(e, sympy.Add):
+            chain("add", [lambda a=a: emit(a) for a in e.args])
+        elif isinstance(e, sympy.Mul):
+            emit_product(list(e.args))
+        elif isinstance(e, sympy.Pow):
+            emit_power(e.base, e.exp)
+        elif e.func in _FROM_SYMPY_UNARY and len(e.args) == 1:
+            nodes.append((_FROM_SYMPY_UNARY[e.func],))
+            emit(e.args[0])
+        elif isinstance(e, (sympy.Min, sympy.Max)):
+            chain("fmin" if isinstance(e, sympy.Min) else "fmax", [lambda a=a: emit(a) for a in e.args])
+        else:
+            raise ExpressionError(f"{e.func} has no node form")
+
+    def emit_product(factors: List[sympy.Expr]) -> None:
+        if len(factors) > 1 and factors[0].is_number and abs(float(factors[0])) == 1.0:  # 1.0 * a is a, -1.0 * a is -a
+            if factors[0] < 0:
+                nodes.append(("neg",))
+            return emit_product(factors[1:])
+        for i, f in enumerate(factors):  # a * (1 + b^2)^(-1/2) is the analytic quotient aq(a, b)
+            b = _aq_argument(f)
+            if b is not None:
+                rest = factors[:i] + factors[i + 1:]
+                nodes.append(("aq",))
+                emit_product(rest) if rest else nodes.append(("const", 1.0))
+                emit(b)
+                return
+        for f in factors:  # sign(a) * |a|^(1/3) is cbrt(a)
+            if f.func == sympy.sign:
+                root = sympy.Pow(sympy.Abs(f.args[0]), sympy.Rational(1, 3))
+                if root in factors:
+                    rest = [g for g in factors if g is not f and g != root]
+                    parts = [lambda: (nodes.append(("cbrt",)), emit(f.args[0]))] + [lambda g=g: emit(g) for g in rest]
+                    return chain("mul", parts)
+        if len(factors) == 1:
+            return emit(factors[0])
+        chain("mul", [lambda f=f: emit(f) for f in factors])
+
+    def emit_power(base: sympy.Expr, exponent: sympy.Expr) -> None:
+        # Integer and half-integer powers become operators, so that no exponent is a constant that
+        # a later refit could move off an integer (which would make negative bases NaN).
+        if exponent == 2:
+            nodes.append(("square",))
+            emit(base)
+        elif exponent == sympy.Rational(1, 2):
+            nodes.append(("sqrt",))
+            emit(base)
+        elif exponent in (3, 4):
+            nodes.extend([("mul",)] if exponent == 3 else [("square",)])
+            emit(base) if exponent == 3 else None
+            nodes.append(("square",))
+            emit(base)
+        elif exponent.is_number and exponent < 0 and (-exponent in (1, 2, 3, 4) or -exponent == sympy.Rational(1, 2)):
+            b = _aq_argument(sympy.Pow(base, exponent))
+            if b is not None:
+                nodes.extend([("aq",), ("const", 1.0)])
+                return emit(b)
+            nodes.extend([("div",), ("const", 1.0)])
+            emit(base) if exponent == -1 else emit_power(base, -exponent)
+        else:
+            nodes.append(("pow",))
+            emit(base)
+            emit(exponent)
+
+    emit(expr)
+    return Expression(tuple(nodes), len(symbols))
+
+
+def _aq_argument(factor: sympy.Expr):
+    """``b`` when ``factor`` is ``(1 + b^2)^(-1/2)``, else None."""
+    if not (isinstance(factor, sympy.Pow) and factor.exp == sympy.Rational(-1, 2) and isinstance(factor.base, sympy.Add)):
+        return None
+    one, square = sorted(factor.base.args, key=lambda t: not t.is_number) if len(factor.base.args) == 2 else (0, 0)
+    if not (one.is_number and float(one) == 1.0):
+        return None
+    scale, rest = square.as_coeff_Mul()  # c * b^2 with c > 0 is (sqrt(c) b)^2
+    if isinstance(rest, sympy.Pow) and rest.exp == 2 and scale.is_number and scale > 0:
+        return sympy.sqrt(scale) * rest.base
+    return None
+
+
+def simplified(expr: Expression) -> Expression:
+    """``expr`` through sympy's canonical form: constant sub-trees folded, sums and products
+    flattened, numbers distributed over sums (e.g. a standardised input ``w * (x - m) / s``
+    becomes ``c * x + d``), so that the node count is the one a reader sees. Returns ``expr``
+    itself when that form has no node form or is not smaller."""
+    symbols = _real_symbols(expr.n_inputs)
+    try:
+        out = from_sympy(to_sympy(expr, symbols, real=True), symbols)
+    except (ExpressionError, RecursionError, ArithmeticError, TypeError, ValueError):  # the last three: sympy's
+        return expr
+    return out if len(out.nodes) <= len(expr.nodes) else expr
+
+
+def _real_symbols(n: int) -> Tuple[sympy.Symbol, ...]:
+    # The model's inputs are real, which lets sympy write |a|^2 as a^2 rather than re(a)^2 + im(a)^2.
+    return sympy.symbols(f"x0:{n}", real=True)
+
+
+def terms(expr: Expression) -> List[Expression]:
+    """The terms of ``expr``'s top-level sum in sympy's canonical form (``[expr]`` if it is no sum).
+
+    Raises:
+        ExpressionError: when a term has no node form.
+    """
+    symbols = _real_symbols(expr.n_inputs)
+    form = to_sympy(expr, symbols)
+    return [from_sympy(t, symbols) for t in form.args] if isinstance(form, sympy.Add) else [expr]
+
+
+def total(parts: Sequence[Expression], n_inputs: int) -> Expression:
+    """The sum of ``parts`` (0 when there is none), in sympy's canonical form."""
+    symbols = _real_symbols(n_inputs)
+    return from_sympy(sympy.Add(*[to_sympy(p, symbols) for p in parts]), symbols)
+
+
+def size(expr: Expression) -> int:
+    """Nodes of the expression as sympy writes it (what ``equations()`` shows)."""
+    return sum(1 for _ in sympy.preorder_traversal(to_sympy(expr, _real_symbols(expr.n_inputs))))
 
 
 @dataclass(frozen=True)
@@ -86,32 +245,40 @@ class Variables:
     def equations(self, outputs: Sequence[Expression], digits: int = 0) -> List[sympy.Eq]:
         """Per output, ``name' = ...`` (or ``reward = ...``), constants rounded to ``digits``
         significant digits when ``digits`` > 0."""
-        symbols = {name: sympy.Symbol(name) for name in [*self.inputs, *self.observations]}
-        inputs = [symbols[name] for name in self.inputs]
-        equations = []
-        for o, expr in enumerate(outputs):
-            rhs = to_sympy(expr, inputs)
-            if o < len(self.observations):
-                name = self.observations[o]
-                if self.target_is_delta and o not in self.no_delta_list:
-                    rhs = symbols[name] + rhs
-                lhs = sympy.Symbol(name + "'")
-            else:
-                lhs = sympy.Symbol("reward")
-            if digits:
-                rhs = rhs.xreplace({f: sympy.Float(f, digits) for f in rhs.atoms(sympy.Float)})
-            equations.append(sympy.Eq(lhs, rhs, evaluate=False))
-        return equations
+        return [self.equation(o, expr, digits) for o, expr in enumerate(outputs)]
+
+    def equation(self, output: int, expr: Expression, digits: int = 0) -> sympy.Eq:
+        """Output ``output``'s equation with ``expr`` as its model."""
+        symbols = {name: sympy.Symbol(name, real=True) for name in [*self.inputs, *self.observations]}
+        rhs = to_sympy(expr, [symbols[name] for name in self.inputs])
+        if output < len(self.observations):
+            name = self.observations[output]
+            if self.target_is_delta and output not in self.no_delta_list:
+                rhs = symbols[name] + rhs
+            lhs = sympy.Symbol(name + "'")
+        else:
+            lhs = sympy.Symbol("reward")
+        if digits:
+            rhs = rhs.xreplace({f: sympy.Float(f, digits) for f in rhs.atoms(sympy.Float)})
+        return sympy.Eq(lhs, rhs, evaluate=False)
 
 
 def model_variables(in_size: int, obs_size: int, obs_names: Optional[Sequence[str]],
                     act_names: Optional[Sequence[str]], obs_process_fn: Optional[str], target_is_delta: bool,
-                    no_delta_list: Optional[Sequence[int]], learned_rewards: bool) -> Variables:
+                    no_delta_list: Optional[Sequence[int]], learned_rewards: bool, env: Optional[str] = None
+                    ) -> Variables:
     """The :class:`Variables` of a model with MBRL-lib's ``[obs, act] -> [obs, reward?]`` layout.
 
-    Names default to ``obs_i`` and ``act_i``. With an ``obs_process_fn`` the inputs are not the raw
-    observation: they are named ``u_0 ... u_{in_size-1}`` and ``act_names`` is not used.
+    Names not given come from ``env``'s documented variables
+    (:data:`mbrl_symbolic.variable_names.KNOWN`) when their number fits, else ``obs_i`` and
+    ``act_i``. With an ``obs_process_fn`` the inputs are not the raw observation: they are named
+    ``u_0 ... u_{in_size-1}`` and ``act_names`` is not used.
     """
+    known_obs, known_act = known_names(env)
+    if obs_names is None and known_obs is not None and len(known_obs) == obs_size:
+        obs_names = known_obs
+    if act_names is None and known_act is not None and len(known_act) == in_size - obs_size:
+        act_names = known_act
     observations = check_names("obs_names", obs_names, obs_size, "obs")
     if obs_process_fn is None:
         actions = check_names("act_names", act_names, in_size - obs_size, "act")
@@ -125,8 +292,10 @@ def model_variables(in_size: int, obs_size: int, obs_names: Optional[Sequence[st
 
 
 def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], variables: Variables,
-           fit_rounds: int, digits: int = 4) -> Dict[str, Any]:
-    """Every member's equations as text and LaTeX, with the elites marked (``equations.json``)."""
+           fit_rounds: int, digits: int = 4, fronts: Sequence[Sequence[Sequence[Any]]] = ()) -> Dict[str, Any]:
+    """Every member's equations as text and LaTeX, with the elites marked, and each output's
+    candidates (``fronts[m][o]``: entries with ``size``, ``error``, ``expression``) as size,
+    held-out mean squared error and equation (``equations.json``)."""
     entries = []
     for m, outputs in enumerate(members):
         eqs = variables.equations(outputs, digits)
@@ -136,6 +305,11 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
             "equations": {str(e.lhs): str(e.rhs) for e in eqs},
             "latex": {sympy.latex(e.lhs): sympy.latex(e.rhs) for e in eqs},
         })
+        if fronts:
+            entries[-1]["fronts"] = {
+                str(eq.lhs): [{"size": c.size, "error": c.error if math.isfinite(c.error) else None,
+                               "equation": str(variables.equation(o, c.expression, digits).rhs)} for c in front]
+                for o, (eq, front) in enumerate(zip(eqs, fronts[m]))}
     return {"fit_rounds": fit_rounds, "elite_models": list(elites), "inputs": list(variables.inputs),
             "members": entries}
 

@@ -81,6 +81,23 @@ class Expression:
         nodes = (("add",), ("const", float(offset)), ("mul",), ("const", float(scale)))
         return Expression(nodes + self.nodes, self.n_inputs)
 
+    def subtree(self, start: int) -> "Expression":
+        """The sub-tree whose root is node ``start``."""
+        end, open_slots = start, 1
+        while open_slots:
+            open_slots += ARITY[self.nodes[end][0]] - 1
+            end += 1
+        return Expression(self.nodes[start:end], self.n_inputs)
+
+    def denominators(self) -> List["Expression"]:
+        """The divisor of every ``div`` node, outermost first."""
+        out = []
+        for i, node in enumerate(self.nodes):
+            if node[0] == "div":
+                numerator = self.subtree(i + 1)
+                out.append(self.subtree(i + 1 + len(numerator.nodes)))
+        return out
+
     @property
     def constants(self) -> List[float]:
         return [float(node[1]) for node in self.nodes if node[0] == "const"]

@@ -4,13 +4,14 @@ import json
 import math
 import os
 import pathlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Dict, List
 
 from mbrl_symbolic.expression import Expression, ExpressionError
+from mbrl_symbolic.regressors import FrontEntry
 
 FILE_FORMAT = "mbrl_symbolic.SymbolicEnsemble"
-FILE_VERSION = 1
+FILE_VERSION = 2  # 2 adds each output's candidates ("fronts"); version 1 files still load
 MODEL_FNAME = "symbolic_ensemble.json"
 EQUATIONS_JSON = "equations.json"
 EQUATIONS_MD = "equations.md"
@@ -33,6 +34,8 @@ class ModelState:
         fit_rounds: training rounds so far.
         fingerprint: hash of the rows of the last round (a later epoch with the same rows
             does not refit).
+        fronts: ``fronts[m][o]``, the candidates ``members[m][o]`` was chosen from (empty
+            before the first round and for files of version 1).
     """
 
     members: List[List[Expression]]
@@ -42,6 +45,11 @@ class ModelState:
     output_fallback: List[float]
     fit_rounds: int
     fingerprint: str
+    fronts: List[List[List[FrontEntry]]] = field(default_factory=list)
+
+
+def _number(value: float) -> Any:
+    return value if math.isfinite(value) else None
 
 
 def to_document(state: ModelState, in_size: int, out_size: int) -> Dict[str, Any]:
@@ -58,6 +66,9 @@ def to_document(state: ModelState, in_size: int, out_size: int) -> Dict[str, Any
         "output_fallback": list(state.output_fallback),
         "fit_rounds": state.fit_rounds,
         "fingerprint": state.fingerprint,
+        "fronts": [[[{"size": e.size, "error": _number(e.error), "se": _number(e.se),
+                      "criteria": {k: _number(v) for k, v in e.criteria.items()}, "expression": e.expression.to_json()}
+                     for e in front] for front in row] for row in state.fronts],
     }
 
 
@@ -67,8 +78,8 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
         raise ModelFileError("model document must be a JSON object")
     if doc.get("format") != FILE_FORMAT:
         raise ModelFileError(f"not a {FILE_FORMAT} document (format={doc.get('format')!r})")
-    if doc.get("version") != FILE_VERSION:
-        raise ModelFileError(f"file version {doc.get('version')!r} is not the supported version {FILE_VERSION}")
+    if doc.get("version") not in (1, FILE_VERSION):
+        raise ModelFileError(f"file version {doc.get('version')!r} is not a supported version (1, {FILE_VERSION})")
     for key, value in {"in_size": in_size, "out_size": out_size, "ensemble_size": ensemble_size}.items():
         if doc.get(key) != value:
             raise ModelFileError(f"file has {key}={doc.get(key)!r}, this model has {key}={value}")
@@ -90,14 +101,35 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
             raise ModelFileError(f"{name} must be a list of {out_size} numbers")
     if type(doc.get("fit_rounds")) is not int or not isinstance(doc.get("fingerprint"), str):
         raise ModelFileError("fit_rounds must be an int and fingerprint a string")
+    fronts = doc.get("fronts", []) if doc["version"] >= 2 else []
+    if not isinstance(fronts, list) or (fronts and (len(fronts) != ensemble_size or any(
+            not isinstance(row, list) or len(row) != out_size or any(not isinstance(f, list) for f in row)
+            for row in fronts))):
+        raise ModelFileError(f"fronts must be empty or {ensemble_size} lists of {out_size} lists of candidates")
     try:
         parsed = [[Expression.from_json(e, in_size) for e in row] for row in members]
+        parsed_fronts = [[[_entry(e, in_size) for e in front] for front in row] for row in fronts]
     except ExpressionError as e:
         raise ModelFileError(f"invalid expression: {e}") from e
     return ModelState(members=parsed, elite_models=list(elites), output_low=[float(v) for v in doc["output_low"]],
                       output_high=[float(v) for v in doc["output_high"]],
                       output_fallback=[float(v) for v in doc["output_fallback"]], fit_rounds=doc["fit_rounds"],
-                      fingerprint=doc["fingerprint"])
+                      fingerprint=doc["fingerprint"], fronts=parsed_fronts)
+
+
+def _entry(doc: Any, in_size: int) -> FrontEntry:
+    if not isinstance(doc, dict) or set(doc) != {"size", "error", "se", "criteria", "expression"} \
+            or type(doc["size"]) is not int or not isinstance(doc["criteria"], dict):
+        raise ModelFileError("a front entry must be {size: int, error, se, criteria: {name: number}, expression}")
+    values = {key: doc[key] for key in ("error", "se")}
+    values.update({f"criteria.{k}": v for k, v in doc["criteria"].items()})
+    for key, value in values.items():
+        if value is not None and (type(value) not in (int, float) or not math.isfinite(value)):
+            raise ModelFileError(f"a front entry's {key} must be a number or null")
+    number = {k: math.nan if v is None else float(v) for k, v in values.items()}
+    criteria = {k: number[f"criteria.{k}"] for k in doc["criteria"]}
+    return FrontEntry(Expression.from_json(doc["expression"], in_size), doc["size"], number["error"], number["se"],
+                      criteria)
 
 
 def read_document(path: pathlib.Path) -> Any:

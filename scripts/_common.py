@@ -87,6 +87,41 @@ def build_agent(cfg: omegaconf.DictConfig, env: gym.Env, model: mbrl.models.Mode
     return model_env, agent
 
 
+class ZeroCostModel(mbrl.models.Ensemble):
+    """A dynamics model that costs nothing: it predicts no change of the observation (and a zero
+    reward). With it the planner's time per step is CEM's own, the floor a real model is measured
+    against (bench.py). Shapes as :class:`mbrl_symbolic.SymbolicEnsemble`'s."""
+
+    def __init__(self, in_size: int, out_size: int, device: str = "cpu", ensemble_size: int = 7):
+        super().__init__(ensemble_size, device, "random_model", deterministic=True)
+        self.out_size = out_size
+        self.weight = torch.nn.Parameter(torch.zeros(1))  # ModelTrainer needs a parameter
+
+    def forward(self, x, rng=None, propagation_indices=None, use_propagation=True):
+        shape = x.shape[:-1] if (use_propagation and self.propagation_method) else (self.num_members, *x.shape[-2:-1])
+        return x.new_zeros(*shape, self.out_size), None
+
+    def loss(self, model_in, target=None):
+        return self.weight.sum() * 0, {}
+
+    def eval_score(self, model_in, target=None):
+        return (self.forward(model_in, use_propagation=False)[0] - target) ** 2, {}
+
+    def update(self, model_in, optimizer, target=None):
+        return 0.0, {}
+
+    def sample_propagation_indices(self, batch_size, rng):
+        return torch.zeros(batch_size, dtype=torch.int64)
+
+
+def zero_cost_model(cfg: omegaconf.DictConfig, env: gym.Env) -> mbrl.models.OneDTransitionRewardModel:
+    """:class:`ZeroCostModel` in MBRL-lib's wrapper, as ``pets.train`` would wrap any model."""
+    obs, act = env.observation_space.shape[0], env.action_space.shape[0]
+    model = ZeroCostModel(obs + act, obs + int(cfg.algorithm.learned_rewards), cfg.device)
+    return mbrl.models.OneDTransitionRewardModel(model, target_is_delta=True, normalize=False,
+                                                 learned_rewards=cfg.algorithm.learned_rewards)
+
+
 def run_episode(env: gym.Env, agent: mbrl.planning.Agent, seed: int) -> Tuple[List[float], List[float]]:
     """One episode of ``agent`` from ``env.reset(seed=seed)``: the visited observations' first
     coordinate (start included) and the rewards."""

@@ -1,8 +1,9 @@
 """Symbolic vs MLP world models on CartPole, side by side on this machine.
 
-Both models come from the plugin's config (`dynamics_model=symbolic` and `dynamics_model=mlp`,
-`overrides=pets_cartpole`) and are trained, scored and planned with MBRL-lib's components exactly as
-`mbrl.algorithms.pets.train` does (through scripts/_common.py). Parts (`--parts`):
+Both models come from the plugin's config (`dynamics_model=symbolic` and `dynamics_model=mlp`, with
+`--env`'s overrides, `pets_cartpole` by default) and are trained, scored and planned with MBRL-lib's
+components exactly as `mbrl.algorithms.pets.train` does (through scripts/_common.py). A third
+model, `zero`, predicts no change at no cost: its planning time is CEM's own. Parts (`--parts`):
 
 - `train`: one training round on n random-policy transitions, for each n of `--sizes`: wall time and
   per-dimension NMSE on `--n-test` held-out random-policy transitions;
@@ -35,6 +36,7 @@ import torch
 
 import mbrl_symbolic
 import _common
+from mbrl_symbolic.equations import size
 
 
 def parse_args() -> argparse.Namespace:
@@ -42,7 +44,8 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--out-dir", type=pathlib.Path, default=pathlib.Path("/tmp/mbrl_symbolic_bench"),
                    help="bench.json and run folders go here")
     p.add_argument("--parts", default="train,plan,throughput", help="comma list of train,plan,throughput,pets,table")
-    p.add_argument("--models", default="symbolic,mlp", help="dynamics_model options to compare")
+    p.add_argument("--models", default="symbolic,mlp,zero", help="dynamics_model options to compare (zero: no cost)")
+    p.add_argument("--env", default="pets_cartpole", help="MBRL-lib overrides file (its planner settings are used)")
     p.add_argument("--sizes", default="200,1000,5000", help="training transitions per round")
     p.add_argument("--n-test", type=int, default=5000, help="held-out transitions for NMSE")
     p.add_argument("--seed", type=int, default=0)
@@ -72,9 +75,10 @@ def overrides(args: argparse.Namespace, model: str) -> List[str]:
     particles) as pets_cartpole ships them. Its 5 elites stay: the paper's 3 cannot run with
     MBRL-lib's GaussianMLP, whose random_model propagation needs the batch (350 x 20) to be a
     multiple of the number of elites."""
-    common = ["overrides=pets_cartpole", "device=cpu", f"seed={args.seed}", f"torch_num_threads={args.torch_threads}",
-              "algorithm.num_particles=20", f"dynamics_model={model}"]
-    per_model = {"symbolic": [f"dynamics_model.regressor.n_threads={args.operon_threads}"], "mlp": []}[model]
+    common = [f"overrides={args.env}", "device=cpu", f"seed={args.seed}", f"torch_num_threads={args.torch_threads}",
+              "algorithm.num_particles=20", f"dynamics_model={'symbolic' if model == 'zero' else model}"]
+    per_model = {"symbolic": [f"dynamics_model.regressor.n_threads={args.operon_threads}"], "mlp": [],
+                 "zero": []}[model]
     if args.tiny:
         common += ["overrides.cem_population_size=20", "overrides.planning_horizon=3", "overrides.cem_num_iters=1",
                    "algorithm.num_particles=3", "overrides.trial_length=6", "overrides.num_elites=3",
@@ -82,7 +86,7 @@ def overrides(args: argparse.Namespace, model: str) -> List[str]:
         per_model += {"symbolic": ["dynamics_model.regressor.population_size=40",
                                    "dynamics_model.regressor.generations=10",
                                    "dynamics_model.regressor.max_evaluations=2000"],
-                      "mlp": ["dynamics_model.hid_size=16"]}[model]
+                      "mlp": ["dynamics_model.hid_size=16"], "zero": []}[model]
     return [*common, *per_model, *args.override]
 
 
@@ -149,21 +153,25 @@ def part_train_plan_throughput(args: argparse.Namespace) -> None:
             env, term_fn, reward_fn, buffer = _common.random_data(cfg, n, args.seed)
             np.random.seed(cfg.seed)
             torch.manual_seed(cfg.seed)
-            model = _common.build_model(cfg, env)
+            model = _common.zero_cost_model(cfg, env) if model_name == "zero" else _common.build_model(cfg, env)
             work_dir = args.out_dir / f"round_{model_name}_{n}"
             work_dir.mkdir(parents=True, exist_ok=True)
             wall = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer, work_dir)
             entry: Dict[str, Any] = {"wall_s": wall, "nmse": nmse(model, test)}
             if model_name == "symbolic":
                 entry["equations_best_elite"] = [f"{e.lhs} = {e.rhs}" for e in model.model.equations(digits=4)]
+                entry["nodes_best_elite"] = [size(e) for e in model.model.expressions()[model.model.elite_models[0]]]
             print(f"[train] {model_name} n={n}: {wall:.2f} s, NMSE elites max {entry['nmse']['elites_max']}", flush=True)
-            if "train" in args.parts:
+            if "train" in args.parts and model_name != "zero":
                 merge(args, "train", model_name, {str(n): entry})
             if n != min(args.sizes):
                 continue
             model_env, agent = _common.build_agent(cfg, env, model, term_fn, reward_fn)
             if "plan" in args.parts:
                 plan = {**time_planning(args, env, agent), "trained_on": n}
+                build = getattr(getattr(model.model, "_evaluator", None), "build_seconds", None)
+                if build is not None:  # the compiled planner path's build, against this round's fit
+                    plan.update(build_s=build, build_over_fit=build / wall)
                 merge(args, "plan", model_name, plan)
                 print(f"[plan] {model_name}: {plan['step_s_median'] * 1e3:.1f} ms per step (median)", flush=True)
             if "throughput" in args.parts:
@@ -173,7 +181,7 @@ def part_train_plan_throughput(args: argparse.Namespace) -> None:
 
 
 def part_pets(args: argparse.Namespace) -> None:
-    for model_name in args.models:
+    for model_name in [m for m in args.models if m != "zero"]:
         root = args.out_dir / f"pets_{model_name}"
         cmd = [sys.executable, "-m", "mbrl_symbolic", f"root_dir={root}", *overrides(args, model_name),
                f"overrides.num_steps={args.pets_steps}"]
@@ -200,16 +208,17 @@ def table(args: argparse.Namespace) -> str:
         return value
 
     def row(name, section, *keys, fmt=lambda v: f"{v:.3g}"):
-        sym, mlp = get(section, "symbolic", *keys), get(section, "mlp", *keys)
-        ratio = f"{sym / mlp:.3g}" if sym is not None and mlp else "-"
-        return [name, fmt(sym) if sym is not None else "-", fmt(mlp) if mlp is not None else "-", ratio]
+        values = {m: get(section, m, *keys) for m in ("symbolic", "mlp", "zero")}
+        sym = values["symbolic"]
+        ratios = [f"{sym / values[m]:.3g}" if sym is not None and values[m] else "-" for m in ("mlp", "zero")]
+        return [name, *(fmt(v) if v is not None else "-" for v in values.values()), *ratios]
 
     rows = []
     for n in sorted({int(k) for m in data.get("train", {}).values() for k in m}):
         rows.append(row(f"training round, n={n} (s)", "train", str(n), "wall_s", fmt=lambda v: f"{v:.2f}"))
         nm = [get("train", m, str(n), "nmse", "elites_max") for m in ("symbolic", "mlp")]
         rows.append([f"NMSE per dim (worst elite), n={n}",
-                     *(", ".join(f"{v:.1e}" for v in x) if x else "-" for x in nm), ""])
+                     *(", ".join(f"{v:.1e}" for v in x) if x else "-" for x in nm), "", "", ""])
     rows.append(row("planning step (s, median)", "plan", "step_s_median", fmt=lambda v: f"{v:.4f}"))
     for b in sorted({int(k) for m in data.get("throughput", {}).values() for k in m}):
         rows.append(row(f"ModelEnv.step rows/s, B={b}", "throughput", str(b)))
@@ -217,7 +226,11 @@ def table(args: argparse.Namespace) -> str:
     rows.append(row(f"stock PETS, {steps} steps, total wall (s)", "pets", "wall_s", fmt=lambda v: f"{v:.1f}"))
     text = (f"machine: {s['machine']}; python {s['python']}, torch {s['torch']}; torch threads "
             f"{s['torch_num_threads']}, Operon n_threads {s['operon_n_threads']}\n\n"
-            + _common.markdown_table(["measure", "symbolic", "mlp", "symbolic / mlp"], rows))
+            + _common.markdown_table(["measure", "symbolic", "mlp", "zero-cost", "symbolic / mlp", "symbolic / zero"],
+                                     rows))
+    if get("plan", "symbolic", "build_s") is not None:
+        text += (f"\ncompiled planner path: built in {get('plan', 'symbolic', 'build_s'):.3f} s, "
+                 f"{100 * get('plan', 'symbolic', 'build_over_fit'):.1f} % of that round's fit\n")
     for m in ("symbolic", "mlp"):
         if get("pets", m, "episode_rewards"):
             text += f"\nPETS {m} episode rewards: {get('pets', m, 'episode_rewards')}\n"

@@ -61,7 +61,7 @@ def main() -> None:
                 "_target_": "mbrl_symbolic.regressors.OperonRegressor", "allowed_symbols": TOY_SYMBOLS,
                 "generations": 10000, "max_time": 600, "objectives": ["r2"], "n_threads": args.n_threads, **budget})
             start = time.perf_counter()
-            expr, _ = fit_output(x, data.rewards.astype(np.float64), regressor, random_state=seed)
+            expr, _, _ = fit_output(x, data.rewards.astype(np.float64), regressor, random_state=seed)
             wall = time.perf_counter() - start
             law = compile_expression(expr, 0)
             constants = torch.tensor(expr.constants, dtype=torch.float64)

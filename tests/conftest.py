@@ -18,7 +18,7 @@ torch.set_num_threads(1)
 # Small Operon searches (well under a second each) used wherever a test needs a real fit.
 TINY_OPERON = {
     "_target_": "mbrl_symbolic.regressors.OperonRegressor",
-    "allowed_symbols": "add,sub,mul,div,constant,variable,sin,cos",
+    "allowed_symbols": "add,sub,mul,aq,constant,variable,sin,cos",
     "population_size": 60,
     "generations": 30,
     "max_evaluations": 3000,

@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from conftest import TINY_OPERON, random_trees
 from mbrl_symbolic import SymbolicEnsemble
 from mbrl_symbolic.equations import to_sympy
-from mbrl_symbolic.evaluation import TracedEvaluator, compile_expression
-from mbrl_symbolic.expression import Expression
+from mbrl_symbolic.evaluation import CompiledEvaluator, OutputGuard, TracedEvaluator, compile_expression
+from mbrl_symbolic.expression import Expression, ExpressionError
 from mbrl_symbolic.regressors import OperonRegressor
 from mbrl_symbolic.regressors.operon import tree_expression
 
@@ -64,14 +64,11 @@ def test_every_operon_operator_matches_operon_itself(name, arity):
 def test_torch_matches_sympy(nodes, point):
     e = Expression(tuple(nodes), 3)
     got = float(_evaluate(e, torch.tensor([point], dtype=torch.float64))[0])
-    symbols = sympy.symbols("x0 x1 x2")
-    try:
-        ref = complex(to_sympy(e, symbols).subs(dict(zip(symbols, point))).evalf())
-    except (TypeError, ZeroDivisionError, ValueError):
-        return  # sympy leaves zoo/nan unevaluable; torch then returns inf/nan, which the guard handles
-    if not np.isfinite(got) or abs(ref.imag) > 1e-9 or not np.isfinite(ref.real):
-        return  # outside the real domain (e.g. log of a negative)
-    assert got == pytest.approx(ref.real, rel=1e-6, abs=1e-6)
+    try:  # the point's values as constants: every intermediate value must stay a finite real number
+        ref = float(to_sympy(e, [sympy.Float(v) for v in point], real=True))
+    except (ExpressionError, TypeError, ValueError, ArithmeticError):
+        return  # outside the real domain (log of a negative, 1/0): torch's NaN/inf is the guard's business
+    assert got == pytest.approx(ref, rel=1e-6, abs=1e-6)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -129,7 +126,8 @@ def test_the_guard_replaces_exactly_the_non_finite_values_and_clips_the_rest(tre
     ens.set_extra_state(state)
     x = torch.tensor(inputs, dtype=torch.float64)
     # The unguarded members through their closures, then the guard's rule written out here.
-    raw = torch.stack([ens._evaluator.untraced(m, x, ens.constants) for m in (1, 0)]).detach().numpy()
+    members = ens.expressions()
+    raw = np.stack([np.stack([_evaluate(e, x).numpy() for e in members[m]], -1) for m in (1, 0)])
     positions = torch.arange(len(x)) % 2
     if method == "random_model":  # the positions forward() draws from the same generator state
         positions = ens.sample_propagation_indices(len(x), torch.Generator().manual_seed(0))
@@ -144,3 +142,70 @@ def test_the_guard_replaces_exactly_the_non_finite_values_and_clips_the_rest(tre
     out = ens.forward(x, rng=torch.Generator().manual_seed(0), propagation_indices=positions)[0].detach()
     np.testing.assert_allclose(out.numpy(), expected, rtol=1e-12, atol=0)
     assert int(ens.guard.nonfinite_outputs) == int((~np.isfinite(raw)).sum())
+
+
+def _members(trees, n_members=3, n_outputs=2):
+    it = iter(trees)
+    return [[Expression(tuple(next(it)), 3) for _ in range(n_outputs)] for _ in range(n_members)]
+
+
+fast_rows = st.lists(st.lists(st.one_of(st.sampled_from([0.0, -0.0, 1.0, -1.0, 1e-30, np.pi / 2, 710.0]),
+                                        st.floats(-3, 3)), min_size=3, max_size=3), min_size=1, max_size=40)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(random_trees(depth=4), min_size=6, max_size=6), fast_rows, st.integers(0, 2**31))
+def test_the_compiled_path_equals_the_torch_path(trees, inputs, seed):
+    members = _members(trees)
+    compiled, traced = CompiledEvaluator(members), TracedEvaluator(members)
+    c = torch.tensor(traced.initial_constants, dtype=torch.float64)
+    x = torch.tensor(inputs, dtype=torch.float64)
+    positions = torch.randint(2, (len(x),), generator=torch.Generator().manual_seed(seed))
+    guards = [OutputGuard(2, 10.0) for _ in range(2)]
+    for g in guards:
+        g.set_band(np.array([-5.0, -50.0]), np.array([5.0, 50.0]), np.array([0.5, -1.0]))
+    with torch.no_grad():
+        fast = compiled.routed([2, 0], x, c, positions, guards[0])
+        reference = traced.routed([2, 0], x, c, positions, guards[1])
+    assert compiled.build_seconds is not None  # the compiled library really ran
+    torch.testing.assert_close(fast, reference, rtol=1e-6, atol=1e-9)
+    assert int(guards[0].nonfinite_outputs) == int(guards[1].nonfinite_outputs)
+
+
+def test_the_compiled_path_serves_float32_and_leaves_gradients_to_torch():
+    members = _members([[("mul",), ("const", 2.0), ("sin",), ("var", 0)], [("aq",), ("var", 1), ("var", 2)]] * 3)
+    compiled = CompiledEvaluator(members)
+    c = torch.tensor(compiled.initial_constants, dtype=torch.float64)
+    x = torch.randn(100, 3)
+    positions = torch.randint(3, (100,))
+    with torch.no_grad():
+        out = compiled.routed([0, 1, 2], x, c, positions)
+    assert out.dtype == torch.float32
+    torch.testing.assert_close(out, TracedEvaluator(members).routed([0, 1, 2], x, c, positions))
+    x.requires_grad_(True)
+    compiled.routed([0, 1, 2], x, c, positions).sum().backward()  # through the traced torch path
+    torch.testing.assert_close(x.grad[:, 0], 2 * torch.cos(x.detach()[:, 0]))
+
+
+def test_without_a_c_compiler_the_torch_path_serves(monkeypatch, caplog):
+    from mbrl_symbolic.evaluation import compiled as module
+
+    caplog.set_level("INFO")
+    monkeypatch.setattr(module, "compiler", lambda: None)
+    monkeypatch.setattr(module.CompiledEvaluator, "_unavailable_logged", False)
+    members = _members([[("mul",), ("const", 3.0), ("var", 0)]] * 6)
+    evaluator = module.CompiledEvaluator(members)
+    x, positions = torch.randn(10, 3), torch.zeros(10, dtype=torch.int64)
+    with torch.no_grad():
+        out = evaluator.routed([0], x, torch.tensor(evaluator.initial_constants, dtype=torch.float64), positions)
+    torch.testing.assert_close(out, 3 * x[:, :1].expand(10, 2))
+    assert evaluator.build_seconds is None and "no C compiler found" in caplog.text
+
+
+def test_on_other_devices_every_member_runs_and_one_gather_picks():
+    """The branch that serves CUDA, run on the meta device here: shapes and routing bookkeeping."""
+    members = _members([[("var", 0)], [("var", 1)]] * 3)
+    evaluator = TracedEvaluator(members)
+    x = torch.empty(8, 3, device="meta")
+    out = evaluator.routed([0, 2], x, torch.zeros(0, device="meta"), torch.zeros(8, dtype=torch.int64, device="meta"))
+    assert out.shape == (8, 2) and out.device.type == "meta"

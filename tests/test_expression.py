@@ -69,3 +69,11 @@ def test_the_expression_module_imports_without_mbrl_gymnasium_or_torch():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def test_subtrees_and_denominators():
+    # x0 / (x1 - 2) + 1 / x0
+    e = Expression((("add",), ("div",), ("var", 0), ("sub",), ("var", 1), ("const", 2.0), ("div",), ("const", 1.0),
+                    ("var", 0)), 2)
+    assert e.subtree(1).nodes == (("div",), ("var", 0), ("sub",), ("var", 1), ("const", 2.0))
+    assert [d.nodes for d in e.denominators()] == [(("sub",), ("var", 1), ("const", 2.0)), (("var", 0),)]

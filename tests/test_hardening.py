@@ -212,6 +212,7 @@ def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
     args = [f"root_dir={tmp_path}", "device=cpu", "algorithm.initial_exploration_steps=30", "overrides.num_steps=40",
             "overrides.cem_population_size=50", "overrides.cem_num_iters=2", "overrides.num_epochs_train_model=2",
             "dynamics_model.regressor.max_evaluations=200000", "dynamics_model.regressor.population_size=300",
+            "dynamics_model.regressor.chunks=1", "dynamics_model.regressor.retry_factor=1",
             "dynamics_model.regressor.n_threads=1"]
     proc = subprocess.Popen([sys.executable, "-m", "mbrl_symbolic", *args], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

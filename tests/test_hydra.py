@@ -69,6 +69,11 @@ SELECTS = {
     ("overrides", "pets_toy_1d"): {"overrides.env": "toy_1d", "overrides.env_cfg._target_": "mbrl_symbolic.envs.Toy1DEnv"},
     ("symbolic_regressor", "operon"): {"dynamics_model.regressor._target_": "mbrl_symbolic.regressors.OperonRegressor"},
     ("symbolic_regressor", "sindy"): {"dynamics_model.regressor._target_": "mbrl_symbolic.regressors.SINDyRegressor"},
+    ("symbolic_regressor", "operon_paper"): {"dynamics_model.regressor.population_size": 5000,
+                                             "dynamics_model.regressor.generations": 10000,
+                                             "dynamics_model.regressor.optimizer_iterations": 5,
+                                             "dynamics_model.regressor.allowed_symbols":
+                                                 "add,sub,mul,div,sin,cos,pow,constant,variable"},
 }
 
 
@@ -95,10 +100,24 @@ def test_cli_defaults_are_symbolic_pets_on_toy_1d():
     cfg = plugin_cfg()
     assert cfg.dynamics_model._target_ == "mbrl_symbolic.SymbolicEnsemble"
     assert cfg.dynamics_model.regressor._target_ == "mbrl_symbolic.regressors.OperonRegressor"
-    assert cfg.dynamics_model.regressor.allowed_symbols == "add,sub,mul,div,constant,variable,sin,exp,abs"
+    assert cfg.dynamics_model.regressor.allowed_symbols == "add,sub,mul,aq,constant,variable,sin,exp,abs"
     assert cfg.overrides.env == "toy_1d" and cfg.algorithm.initial_exploration_steps == 500
     assert cfg.overrides.cem_population_size == 1000 and cfg.overrides.planning_horizon == 3
     assert cfg.algorithm.normalize is False  # the ensemble standardises by itself
+
+
+@pytest.mark.parametrize("overrides, obs, act", [
+    (["overrides=pets_cartpole"], ["x", "x_dot", "theta", "theta_dot"], ["force"]),
+    (["overrides=pets_inv_pendulum"], ["x", "theta", "x_dot", "theta_dot"], ["force"]),
+    (["overrides=pets_toy_1d"], ["s"], ["a"]),
+    (["overrides=pets_hopper"], [f"obs_{i}" for i in range(11)], [f"act_{i}" for i in range(3)]),  # no table entry
+    (["overrides=pets_cartpole", "+overrides.obs_names=[p,v,a,w]", "+overrides.act_names=[u]"],
+     ["p", "v", "a", "w"], ["u"]),
+])
+def test_equations_use_the_environments_variable_names(overrides, obs, act):
+    cfg = mbrl_main_cfg("dynamics_model=symbolic", *overrides)
+    env, model, _ = build_pets_parts(cfg)
+    assert model.model.obs_names == obs and model.model.act_names == act
 
 
 def test_sindy_swaps_only_the_regressor():

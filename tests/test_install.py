@@ -39,7 +39,7 @@ def test_console_script_help():
     assert out.returncode == 0, out.stderr
     # The plugin's groups next to MBRL-lib's, and the default model in the composed config.
     assert re.search(r"^dynamics_model: .*\bgaussian_mlp_ensemble\b.*\bsymbolic\b", out.stdout, re.M)
-    assert re.search(r"^symbolic_regressor: operon, sindy$", out.stdout, re.M)
+    assert re.search(r"^symbolic_regressor: operon, operon_paper, sindy$", out.stdout, re.M)
     assert re.search(r"^overrides: .*\bpets_cartpole\b.*\bpets_toy_1d\b", out.stdout, re.M)
     assert "_target_: mbrl_symbolic.SymbolicEnsemble" in out.stdout
 

@@ -6,7 +6,9 @@ import torch
 from conftest import TINY_OPERON
 from mbrl_symbolic.checks import ConfigError
 from mbrl_symbolic.evaluation import compile_expression
-from mbrl_symbolic.regressors import OperonRegressor, SINDyRegressor, check_regressor, fitted_expression
+from mbrl_symbolic.expression import Expression
+from mbrl_symbolic.regressors import (FrontEntry, OperonRegressor, SINDyRegressor, check_regressor, fitted_expression,
+                                      select_from_front)
 
 
 def test_sindy_adapter_recovers_a_sparse_law():
@@ -46,7 +48,10 @@ def test_an_estimator_without_an_expression_is_explained():
     (dict(TINY_OPERON, allowed_symbols="add,mul,frobnicate"), "unknown symbol.*'frobnicate'"),
     (dict(TINY_OPERON, population_size=0), "population_size must be a positive integer"),
     (dict(TINY_OPERON, optimizer_iterations=-1), "optimizer_iterations must be a non-negative integer"),
-    (dict(TINY_OPERON, no_such_key=1), "cannot build mbrl_symbolic.regressors.OperonRegressor"),
+    (dict(TINY_OPERON, no_such_key=1), "unexpected keyword argument 'no_such_key'"),
+    (dict(TINY_OPERON, row_evaluations=-1), "row_evaluations must be a positive number"),
+    (dict(TINY_OPERON, chunks=0), "chunks must be a positive integer"),
+    (dict(TINY_OPERON, warm_start=True), "warm_start is set by OperonRegressor itself"),
     ({"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 0}, "SINDyRegressor needs degree >= 1"),
     ({"_target_": "no.such.Regressor"}, "cannot build no.such.Regressor"),
     ({"_target_": "builtins.dict"}, r"has no fit\(\) method"),
@@ -60,3 +65,43 @@ def test_bad_regressor_nodes_are_configuration_errors(node, message):
 def test_which_regressors_take_a_time_budget():
     assert check_regressor(TINY_OPERON)[1] is True
     assert check_regressor({"_target_": "mbrl_symbolic.regressors.SINDyRegressor"})[1] is False
+
+
+def test_the_budget_follows_the_rows():
+    est = OperonRegressor(row_evaluations=3.4e7, max_evaluations=10**6)
+    assert est.budget(200) == 100_000  # 3.4e7 / (200 + 140)
+    assert est.budget(20) == int(3.4e7 / 160) and est.budget(20) > 2 * est.budget(200)
+    assert est.budget(0) == int(3.4e7 / 140) and OperonRegressor(row_evaluations=1e12).budget(10) == 10**6
+    assert OperonRegressor(max_evaluations=5000).budget(10**6) == 5000  # no row budget: max_evaluations
+
+
+def _operon(**kwargs):
+    return OperonRegressor(**{**{k: v for k, v in TINY_OPERON.items() if k != "_target_"},
+                              "objectives": ["r2", "length"], "random_state": 0, **kwargs})
+
+
+def test_the_search_stops_when_held_out_rows_stop_improving_and_goes_on_when_they_are_poor():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, (120, 2))
+    exact = X[:, 0] + 0.02 * X[:, 1]
+    est = _operon(max_evaluations=24_000, chunks=8).fit(X[:80], exact[:80], eval_set=(X[80:], exact[80:]))
+    assert est.stats_["pieces"] < 8 and est.stats_["heldout_nmse"] < 1e-12  # exact early: stopped
+    noisy = exact + rng.normal(0, 0.3, 120)  # R2 can never pass 0.999: the budget is extended
+    est = _operon(max_evaluations=6000, chunks=2, patience=100, retry_r2=0.999, retry_factor=2).fit(
+        X[:80], noisy[:80], eval_set=(X[80:], noisy[80:]))
+    assert est.stats_["evaluations"] == 12_000 and est.stats_["pieces"] == 4
+    assert [e.size for e in est.front_] == sorted(e.size for e in est.front_)
+    assert all(np.isfinite(e.error) and np.isfinite(e.se) for e in est.front_)
+
+
+def _entry(size, error, se=0.0, bic=0.0):
+    return FrontEntry(Expression.constant(float(size), 1), size, error, se, {"bic": bic, "mdl": -bic})
+
+
+def test_model_selection_rules():
+    front = [_entry(3, 1e-2, 1e-3, bic=5), _entry(9, 1.05e-3, 2e-4, bic=1), _entry(20, 1e-3, 1e-4, bic=2)]
+    assert select_from_front(front, "best") == 2
+    assert select_from_front(front, "one_se") == 1  # 1.05e-3 <= 1e-3 + 1e-4: smaller and within one SE
+    assert select_from_front(front, "bic") == 1 and select_from_front(front, "mdl") == 0
+    no_held_out = [FrontEntry(e.expression, e.size, criteria=e.criteria) for e in front]
+    assert select_from_front(no_held_out, "one_se") == 1  # falls back to BIC

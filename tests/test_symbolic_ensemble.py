@@ -25,9 +25,9 @@ class CountingSINDy(SINDyRegressor):
 
     fits = 0
 
-    def fit(self, X, y):
+    def fit(self, X, y, eval_set=None):
         CountingSINDy.fits += 1
-        return super().fit(X, y)
+        return super().fit(X, y, eval_set)
 
 
 COUNTING = {"_target_": "test_symbolic_ensemble.CountingSINDy", "degree": 2, "n_frequencies": 1}
@@ -251,7 +251,7 @@ def test_equations_know_which_outputs_are_deltas(target_is_delta, no_delta_list,
                                              no_delta_list=no_delta_list), [1, 0])
     eqs = ens.equations()  # the best elite, member 1: constants 10 and 11
     assert [str(e.lhs) for e in eqs] == ["x'", "v'"]
-    assert [e.rhs for e in eqs] == [sympy.sympify(t) for t in expected]
+    assert [str(e.rhs) for e in eqs] == [str(sympy.sympify(t, locals={"x": sympy.Symbol("x", real=True), "v": sympy.Symbol("v", real=True)})) for t in expected]
 
 
 def test_processed_observations_are_named_as_what_they_are():
@@ -271,7 +271,7 @@ def test_normalised_inputs_are_refused():
 def test_equations_are_next_state_equations_in_raw_variables(trained):
     eqs = trained.model.equations()
     assert [str(e.lhs) for e in eqs] == ["s'", "reward"]
-    s, a = sympy.symbols("s a")
+    s, a = sympy.symbols("s a", real=True)
     for s_v, a_v in [(0.3, 0.5), (-1.7, -0.9), (4.0, 1.0)]:  # (4, 1) is far outside the data
         assert float(eqs[0].rhs.subs({s: s_v, a: a_v})) == pytest.approx(s_v + a_v, abs=1e-3)
     x = torch.tensor([[0.3, 0.5]])
@@ -292,6 +292,29 @@ def test_save_writes_model_and_equations_and_load_is_identical(trained, tmp_path
     assert torch.equal(fresh.model.forward(x, use_propagation=False)[0],
                        trained.model.forward(x, use_propagation=False)[0])
     assert fresh.model.elite_models == trained.model.elite_models
+
+
+def test_equations_json_holds_each_outputs_candidates(trained, tmp_path):
+    trained.save(tmp_path)
+    report = json.loads((tmp_path / "equations.json").read_text())
+    member = report["members"][trained.model.elite_models[0]]
+    for lhs, equation in member["equations"].items():
+        front = member["fronts"][lhs]
+        assert [c["size"] for c in front] == sorted(c["size"] for c in front)
+        assert equation in [c["equation"] for c in front]  # the selected one is a candidate
+
+
+def test_a_version_1_file_without_candidates_still_loads(trained, tmp_path):
+    trained.save(tmp_path)
+    doc = json.loads((tmp_path / MODEL_FNAME).read_text())
+    doc["version"] = 1
+    del doc["fronts"]
+    (tmp_path / MODEL_FNAME).write_text(json.dumps(doc))
+    fresh = make_model(ensemble_size=4)
+    fresh.load(tmp_path)
+    x = torch.randn(9, 2)
+    assert torch.equal(fresh.model.forward(x, use_propagation=False)[0], trained.model.forward(x, use_propagation=False)[0])
+    assert fresh.model.fronts == []
 
 
 def test_create_one_dim_tr_model_loads_a_saved_model(trained, tmp_path):
@@ -316,7 +339,9 @@ def _document(trained, tmp_path):
 @pytest.mark.parametrize("corrupt, message", [
     (lambda text: text[: len(text) // 2], "cannot load"),
     (lambda text: "", "cannot load"),
-    (lambda text: text.replace('"version": 1', '"version": 99'), "version 99"),
+    (lambda text: text.replace('"version": 2', '"version": 99'), "version 99"),
+    (lambda text: text.replace('"fronts": [', '"fronts": [[], '), "fronts must be"),
+    (lambda text: text.replace('"se": ', '"se": "1e-3", "x": ', 1), "front entry"),
     (lambda text: text.replace('"format": "mbrl_symbolic.SymbolicEnsemble"', '"format": "pickle"'), "not a"),
     (lambda text: text.replace('["add"]', '["__import__"]', 1), "unknown operator '__import__'"),
     (lambda text: text.replace('"in_size": 2', '"in_size": 3'), "in_size=3"),

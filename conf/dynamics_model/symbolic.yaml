@@ -18,15 +18,27 @@ dynamics_model:
   learned_rewards: ${algorithm.learned_rewards}
   no_delta_list: ${oc.select:overrides.no_delta_list,null}
   num_elites: ${oc.select:overrides.num_elites,null}
+  # Variable names in equations: these, else the environment's documented ones
+  # (mbrl_symbolic.variable_names), else obs_0, ..., act_0, ...
   obs_names: ${oc.select:overrides.obs_names,null}
   act_names: ${oc.select:overrides.act_names,null}
+  env: ${oc.select:overrides.env,null}
   output_clip_margin: 10.0
   # Wall-clock seconds one training round (all members and outputs) may take; each fit's
   # max_time comes from what is left of it. A safety net far above a normal round (about 15 s for
   # CartPole at 200 transitions); null for no limit.
   fit_time_limit: ${oc.select:overrides.symbolic_fit_time_limit,900}
+  # How each member's expression is chosen from the search's Pareto front, on its out-of-bag rows:
+  # one_se (the smallest within one standard error of the best held-out error), best, bic or mdl.
+  model_selection: ${oc.select:overrides.symbolic_model_selection,one_se}
+  # With `div` among the symbols: pass over candidates whose divisor has a zero in the data's box
+  # widened by this fraction of its width on each side, where CEM samples (null: keep them).
+  pole_margin: ${oc.select:overrides.symbolic_pole_margin,0.5}
   # What MBRL-lib's wrapper does to the inputs: the model refuses normalised inputs (it standardises
   # itself) and names processed observations u_0, u_1, ... in its equations.
+  # The planner's no-grad CPU calls as one compiled C function per round (compiled), or traced
+  # torch graphs only (torch); compiled falls back to torch where no C compiler is found.
+  evaluator: compiled
   normalized_inputs: ${algorithm.normalize}
   obs_process_fn: ${oc.select:overrides.obs_process_fn,null}
 

@@ -8,23 +8,12 @@ overrides:
   term_fn: no_termination
   learned_rewards: true
   trial_length: 10
-  # One model update from the 500 random transitions, then one 10-step episode: with the budgets
-  # below each update is 14 Operon searches (about 3 minutes on 2 cores), and PETS refits before
-  # every episode (freq_train_model), so overrides.num_steps=30 gives the paper's three episodes
-  # in about three times as long.
+  # One model update from the 500 random transitions, then one 10-step episode; PETS refits before
+  # every episode (freq_train_model), so overrides.num_steps=30 gives the paper's three episodes.
   num_steps: 10
-  obs_names: [s]
-  act_names: [a]
-  symbolic_allowed_symbols: add,sub,mul,div,constant,variable,sin,exp,abs
-  # The reward law cos(2 pi s') exp(|s'| / 3) is the hard output of this MDP. Measured with
-  # scripts/toy_reward_budget.py (500 random transitions, docs/results.md): population 1000 with
-  # 2e5 evaluations never found it; 1e6 evaluations and room for long expressions (max_length 50)
-  # found it in about half of the searches, in about 20 s each on 2 cores.
-  symbolic_population_size: 1000
-  symbolic_max_evaluations: 1000000
-  symbolic_max_length: 50
-  symbolic_optimizer_iterations: 5
-  symbolic_max_time: 60
+  # The paper's toy operators, with the pole-free analytic quotient `aq` in place of `div` as in the
+  # plugin's defaults; the search budget is the plugin's default (nothing tuned for this MDP).
+  symbolic_allowed_symbols: add,sub,mul,aq,constant,variable,sin,exp,abs
 
   num_elites: 3
   model_lr: 7.5e-4

@@ -1,10 +1,12 @@
 """The evaluator protocol: how an ensemble's ``[member][output]`` expressions become tensors."""
 import abc
-from typing import List, Sequence
+from typing import List, Optional, Sequence
 
 import torch
 
 from mbrl_symbolic.expression import Expression
+
+from .guard import OutputGuard
 
 
 class Evaluator(abc.ABC):
@@ -29,12 +31,19 @@ class Evaluator(abc.ABC):
     def member(self, m: int, x: torch.Tensor, constants: torch.Tensor) -> torch.Tensor:
         """Member ``m`` on rows ``x`` of shape (B, n_inputs): outputs of shape (B, n_outputs)."""
 
-    def routed(self, members: Sequence[int], x: torch.Tensor, constants: torch.Tensor,
-               positions: torch.Tensor) -> torch.Tensor:
-        """Row ``i`` of ``x`` (B, n_inputs) through member ``members[positions[i]]``: (B, n_outputs)."""
-        out = x.new_zeros(x.shape[0], self.n_outputs)
-        for k, m in enumerate(members):
-            rows = (positions == k).nonzero().squeeze(1)
-            if rows.numel():
-                out = out.index_copy(0, rows, self.member(m, x[rows], constants))
-        return out
+    def routed(self, members: Sequence[int], x: torch.Tensor, constants: torch.Tensor, positions: torch.Tensor,
+               guard: Optional[OutputGuard] = None) -> torch.Tensor:
+        """Row ``i`` of ``x`` (B, n_inputs) through member ``members[positions[i]]``, then through
+        ``guard`` if given: (B, n_outputs). Rows are gathered per member on the CPU; on other
+        devices every member runs on every row and one gather picks, which needs no host sync."""
+        if x.device.type != "cpu":
+            every = torch.stack([self.member(m, x, constants) for m in members])  # (len(members), B, out)
+            index = positions.to(x.device).view(1, -1, 1).expand(1, x.shape[0], self.n_outputs)
+            out = every.gather(0, index).squeeze(0)
+        else:
+            out = x.new_zeros(x.shape[0], self.n_outputs)
+            for k, m in enumerate(members):
+                rows = (positions == k).nonzero().squeeze(1)
+                if rows.numel():
+                    out = out.index_copy(0, rows, self.member(m, x[rows], constants))
+        return out if guard is None else guard(out)

@@ -13,11 +13,11 @@ from mbrl.models import Ensemble
 
 from mbrl_symbolic import equations, persistence
 from mbrl_symbolic.checks import ConfigError, check_int, check_positive_seconds
-from mbrl_symbolic.evaluation import OutputGuard, TracedEvaluator
+from mbrl_symbolic.evaluation import EVALUATORS, Evaluator, OutputGuard
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import RoundResult, canonical_rows, fit_round
 from mbrl_symbolic.persistence import ModelFileError, ModelState
-from mbrl_symbolic.regressors import RegressorCfg, check_regressor
+from mbrl_symbolic.regressors import SELECTION_RULES, FrontEntry, RegressorCfg, check_regressor
 
 log = logging.getLogger(__name__)
 
@@ -61,18 +61,31 @@ class SymbolicEnsemble(Ensemble):
         learned_rewards (bool): whether the last output is the reward.
         no_delta_list (list of int, optional): observation outputs that are not deltas.
         num_elites (int, optional): elites the wrapper will keep; only checked here.
-        obs_names, act_names (list of str, optional): variable names used in equations.
+        obs_names, act_names (list of str, optional): variable names used in equations; by default
+            the documented names of ``env`` where known
+            (:data:`mbrl_symbolic.variable_names.KNOWN`), else ``obs_i`` and ``act_i``.
         output_clip_margin (float): width of the clip band around the training targets, in units
             of their range. Defaults to 10.
         fit_time_limit (float, optional): wall-clock seconds one training round may take (see
             :func:`~mbrl_symbolic.fitting.fit_round`); rounds it binds depend on the machine's
             speed. ``None`` leaves the regressor's own budgets alone.
+        model_selection (str): how each expression is chosen from the regressor's candidates on the
+            member's out-of-bag rows: ``one_se`` (the smallest within one standard error of the
+            lowest held-out error), ``best``, ``bic`` or ``mdl``; see
+            :func:`mbrl_symbolic.regressors.select_from_front`. Defaults to ``one_se``.
+        pole_margin (float, optional): candidates whose divisor has a zero in the data's box widened
+            by this fraction of its width on each side are passed over (see
+            :func:`mbrl_symbolic.fitting.has_pole`); ``None`` keeps them. Defaults to 0.5.
         normalized_inputs (bool): whether MBRL-lib's wrapper normalises the inputs
             (``algorithm.normalize``). Must be false: the model standardises its inputs itself and
             writes its equations in the environment's raw variables.
         obs_process_fn (str, optional): the wrapper's ``obs_process_fn``, if any. The inputs are
             then the processed observation and the action, named ``u_0 ... u_{in_size-1}`` in
             equations (``act_names`` is not used).
+        env (str, optional): the environment's name (``overrides.env``), for its variable names.
+        evaluator (str): ``compiled`` (the planner's no-grad CPU calls run as one compiled C
+            function per round, see :mod:`mbrl_symbolic.evaluation.compiled`; the torch path
+            where that is unavailable) or ``torch`` (traced torch graphs only).
         deterministic (bool): must stay ``True``: the members are deterministic expressions.
     """
 
@@ -93,8 +106,12 @@ class SymbolicEnsemble(Ensemble):
         act_names: Optional[Sequence[str]] = None,
         output_clip_margin: float = 10.0,
         fit_time_limit: Optional[float] = None,
+        model_selection: str = "one_se",
+        pole_margin: Optional[float] = 0.5,
         normalized_inputs: bool = False,
         obs_process_fn: Optional[str] = None,
+        env: Optional[str] = None,
+        evaluator: str = "compiled",
         deterministic: bool = True,
     ):
         check_int("dynamics_model.ensemble_size", ensemble_size, 1)
@@ -108,6 +125,14 @@ class SymbolicEnsemble(Ensemble):
                               f"{ensemble_size}; choose num_elites between 1 and {ensemble_size}.")
         if not deterministic:
             raise ConfigError("SymbolicEnsemble members are deterministic; set deterministic=true.")
+        if model_selection not in SELECTION_RULES:
+            raise ConfigError(f"dynamics_model.model_selection={model_selection!r}; use one of "
+                              f"{', '.join(SELECTION_RULES)}.")
+        if pole_margin is not None and (isinstance(pole_margin, bool) or not isinstance(pole_margin, (int, float))
+                                        or not 0 <= pole_margin < 1e6):
+            raise ConfigError(f"dynamics_model.pole_margin must be a number >= 0 or null, got {pole_margin!r}.")
+        if evaluator not in EVALUATORS:
+            raise ConfigError(f"dynamics_model.evaluator={evaluator!r}; use one of {', '.join(EVALUATORS)}.")
         if normalized_inputs:
             raise ConfigError("algorithm.normalize=true: SymbolicEnsemble standardises its inputs itself and writes "
                               "its equations in the environment's raw variables; set algorithm.normalize=false.")
@@ -129,9 +154,12 @@ class SymbolicEnsemble(Ensemble):
                         fit_time_limit, self.regressor_cfg._target_)
             fit_time_limit = None
         self.fit_time_limit = fit_time_limit
+        self.model_selection = model_selection
+        self.evaluator_cls = EVALUATORS[evaluator]
+        self.pole_margin = None if pole_margin is None else float(pole_margin)
         self.seed = 0 if seed is None else int(seed)
         self.variables = equations.model_variables(in_size, obs_size, obs_names, act_names, obs_process_fn,
-                                                   target_is_delta, no_delta_list, learned_rewards)
+                                                   target_is_delta, no_delta_list, learned_rewards, env)
         self.obs_names, self.act_names = self.variables.observations, self.variables.actions
 
         self.constants = nn.Parameter(torch.zeros(0, dtype=torch.float64, device=self.device))
@@ -140,18 +168,19 @@ class SymbolicEnsemble(Ensemble):
         self.elite_models: List[int] = list(range(ensemble_size))
         self.fit_rounds = self.dropped_rows = self.time_bound_fits = 0
         self._fingerprint = ""
+        self.fronts: List[List[List[FrontEntry]]] = []
         self._pending: List[Tuple[np.ndarray, np.ndarray]] = []
         self._version = 0
         # (expressions version, per-member sum of squared errors, number of scores) of the
         # evaluations since the last update; see set_elite.
         self._scores: Optional[Tuple[int, torch.Tensor, int]] = None
-        self._evaluator: Optional[TracedEvaluator] = None
+        self._evaluator: Optional[Evaluator] = None
         self._set_expressions([[Expression.constant(0.0, in_size)] * out_size for _ in range(ensemble_size)])
 
     # ------------------------------------------------------------------ expressions
     def _set_expressions(self, members: List[List[Expression]]):
         """Makes ``members[m][o]`` the model."""
-        evaluator = TracedEvaluator(members)
+        evaluator = self.evaluator_cls(members)
         values = torch.tensor(evaluator.initial_constants, dtype=torch.float64, device=self.device)
         if self._evaluator is not None and evaluator.members == self._evaluator.members \
                 and torch.equal(values, self.constants.detach()):
@@ -220,11 +249,13 @@ class SymbolicEnsemble(Ensemble):
         fingerprint = hashlib.sha256(b"".join(d[0].tobytes() + d[1].tobytes() for d in data)).hexdigest()
         if fingerprint != self._fingerprint:  # else: a later epoch of the same round
             self._use_round(fit_round(data, self.regressor_cfg, seed=self.seed, round_index=self.fit_rounds,
-                                 time_limit=self.fit_time_limit))
+                                      time_limit=self.fit_time_limit, selection=self.model_selection,
+                                      pole_margin=self.pole_margin))
             self._fingerprint = fingerprint
 
     def _use_round(self, result: RoundResult):
         self._set_expressions(result.members)
+        self.fronts = result.fronts
         self.guard.set_band(result.target_low, result.target_high, result.target_mean)
         self.fit_rounds += 1
         self.dropped_rows += result.dropped_rows
@@ -265,8 +296,7 @@ class SymbolicEnsemble(Ensemble):
                                                 propagation_indices.max() < len(self.elite_models)):
             raise ValueError(f"propagation_indices must lie in [0, {len(self.elite_models)}) (positions among the "
                              "elites); sample them with reset_1d() after the last training round.")
-        # Each row comes from one member and the guard is per element, so one guard serves all.
-        return self.guard(self._evaluator.routed(self.elite_models, x, self.constants, propagation_indices)), None
+        return self._evaluator.routed(self.elite_models, x, self.constants, propagation_indices, self.guard), None
 
     def sample_propagation_indices(self, batch_size: int, rng: Optional[torch.Generator] = None) -> torch.Tensor:
         """One elite position (an index into ``elite_models``) per row, shape (batch_size,)."""
@@ -313,7 +343,7 @@ class SymbolicEnsemble(Ensemble):
     def _state(self) -> ModelState:
         g = self.guard
         return ModelState(self.expressions(), list(self.elite_models), g.output_low.tolist(), g.output_high.tolist(),
-                          g.output_fallback.tolist(), self.fit_rounds, self._fingerprint)
+                          g.output_fallback.tolist(), self.fit_rounds, self._fingerprint, self.fronts)
 
     def get_extra_state(self) -> Dict[str, Any]:
         return persistence.to_document(self._state(), self.in_size, self.out_size)
@@ -325,6 +355,7 @@ class SymbolicEnsemble(Ensemble):
         for name in ("output_low", "output_high", "output_fallback"):
             getattr(self.guard, name).copy_(torch.tensor(getattr(parsed, name), dtype=torch.float64))
         self.fit_rounds, self._fingerprint, self._pending = parsed.fit_rounds, parsed.fingerprint, []
+        self.fronts = parsed.fronts
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # The constants' shape depends on the expressions: rebuild them before torch copies values.
@@ -366,4 +397,5 @@ class SymbolicEnsemble(Ensemble):
     def equation_report(self, digits: int = 4) -> Dict[str, Any]:
         """Every member's equations (text and LaTeX) and the elites, as written to ``equations.json``."""
         self._ensure_fitted()
-        return equations.report(self.expressions(), self.elite_models, self.variables, self.fit_rounds, digits)
+        return equations.report(self.expressions(), self.elite_models, self.variables, self.fit_rounds, digits,
+                                self.fronts)

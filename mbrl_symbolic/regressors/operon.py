@@ -1,43 +1,170 @@
-"""Operon through ``pyoperon``: the estimator with an ``expression_``, and the tree reader."""
+"""Operon through ``pyoperon``: a search whose budget follows the data, which stops when held-out
+rows stop improving, and which picks one expression from its Pareto front of accuracy and size."""
+import math
 import re
-from typing import Dict, List
+import time
+from typing import Any, Dict, List, Optional, Tuple
 
+import numpy as np
 import pyoperon.sklearn
 
 from mbrl_symbolic.checks import ConfigError
 from mbrl_symbolic.expression import ARITY, Expression, ExpressionError, Node
+
+from .base import FrontEntry, select_from_front
 
 # Operon's symbol names for `allowed_symbols`: its operators that have a torch translation.
 SYMBOLS = frozenset(set(ARITY) - {"var", "const", "neg"} | {"constant", "variable"})
 # pyoperon 0.6.2 names its min and max node types the other way round: NodeType.Fmin evaluates
 # (and prints as) the maximum. Node types are read by what Operon computes for them.
 _COMPUTES = {"fmin": "fmax", "fmax": "fmin"}
+# One Operon evaluation costs about as much as evaluating this many extra rows (measured on 2
+# cores: 2.6 us + 0.0185 us per row and evaluation), so `row_evaluations / (rows + 140)` keeps a
+# fit's wall time about the same for any number of rows.
+OVERHEAD_ROWS = 140
 
 
-class OperonRegressor(pyoperon.sklearn.SymbolicRegressor):
-    """``pyoperon.sklearn.SymbolicRegressor`` (same parameters), which after :meth:`fit` also
-    exposes ``expression_``, its selected model as an :class:`Expression` over the columns of ``X``.
+class OperonRegressor:
+    """Operon's genetic-programming search, configured like ``pyoperon.sklearn.SymbolicRegressor``,
+    with a budget, early stopping and model selection made for world models.
+
+    The search runs in ``chunks`` warm-started pieces. After each piece the expressions of Operon's
+    current Pareto front (with ``objectives: [r2, length]``; a single best model otherwise) are
+    scored on the held-out rows passed as ``eval_set``. The search stops when ``patience`` pieces
+    in a row improved the front's lowest held-out error by less than 1 %, when that error is zero
+    to round-off, or when the budget is spent. If the held-out R2 is still below ``retry_r2``
+    then, the search goes on, up to ``retry_factor`` times the budget, as long as it improves.
+    ``max_time`` bounds the whole fit.
+
+    After :meth:`fit`: ``front_`` (every front expression over the columns of ``X`` with its
+    held-out squared errors and Operon's BIC and MDL, smallest first), ``expression_`` (the one
+    with the lowest held-out error, or the lowest BIC without held-out rows; the ensemble chooses
+    from ``front_`` itself, see ``dynamics_model.model_selection``) and ``stats_`` (evaluations,
+    pieces, held-out error).
+
+    Args:
+        row_evaluations (float, optional): the budget of one fit, in row evaluations: the fit gets
+            ``row_evaluations / (rows + 140)`` evaluations (140 rows: Operon's cost per evaluation
+            beyond the rows), at most ``max_evaluations``. ``None``: ``max_evaluations``.
+        max_evaluations (int): the most evaluations of one fit (before a retry).
+        chunks (int): pieces the budget is searched in.
+        patience (int): pieces without held-out improvement before the search stops.
+        retry_r2 (float): held-out R2 below which the search is extended.
+        retry_factor (float): the most the budget is extended by, as a factor.
+        max_time (int, optional): seconds for the whole fit.
+        random_state (int, optional): seeds the search.
+        **operon: any other ``pyoperon.sklearn.SymbolicRegressor`` parameter (``allowed_symbols``,
+            ``population_size``, ``objectives``, ``max_length``, ``optimizer_iterations``,
+            ``n_threads``...).
     """
 
-    def fit(self, X, y) -> "OperonRegressor":
-        super().fit(X, y)
-        self.expression_ = tree_expression(self.model_, self.variables_, self.n_features_in_)
-        return self
+    def __init__(self, row_evaluations: Optional[float] = None, max_evaluations: int = 1_000_000, chunks: int = 1,
+                 patience: int = 1, retry_r2: float = 0.0, retry_factor: float = 1.0, max_time: Optional[int] = None, random_state: Optional[int] = None, **operon: Any):
+        self.row_evaluations = row_evaluations
+        self.max_evaluations = max_evaluations
+        self.chunks = chunks
+        self.patience = patience
+        self.retry_r2 = retry_r2
+        self.retry_factor = retry_factor
+        self.max_time = max_time
+        self.random_state = random_state
+        self.operon = operon
 
     def check_params(self) -> None:
-        """Raises :class:`ConfigError` for unknown symbols and non-positive budgets."""
-        symbols = [s.strip() for s in str(self.allowed_symbols).split(",")]
+        """Raises :class:`ConfigError` for unknown symbols or keys and for budgets that cannot work."""
+        symbols = [s.strip() for s in str(self.operon.get("allowed_symbols", "")).split(",")]
         unknown = [s for s in symbols if s not in SYMBOLS]
         if unknown:
             raise ConfigError(
                 f"dynamics_model.regressor.allowed_symbols: unknown symbol(s) {', '.join(map(repr, unknown))}; "
                 f"valid symbols: {', '.join(sorted(SYMBOLS))}.")
-        for key, low in (("population_size", 1), ("generations", 1), ("max_evaluations", 1), ("n_threads", 1),
-                         ("max_time", 0), ("optimizer_iterations", 0)):
-            value = getattr(self, key)
+        for key in ("warm_start", "model_selection_criterion"):
+            if key in self.operon:
+                raise ConfigError(f"dynamics_model.regressor.{key} is set by OperonRegressor itself; remove it "
+                                  "(see dynamics_model.model_selection and dynamics_model.regressor.chunks).")
+        try:
+            pyoperon.sklearn.SymbolicRegressor(**self.operon)
+        except TypeError as e:
+            raise ConfigError(f"dynamics_model.regressor: {e}") from e
+        for key, value, low in (("population_size", self.operon.get("population_size"), 1),
+                                ("generations", self.operon.get("generations"), 1),
+                                ("n_threads", self.operon.get("n_threads"), 1),
+                                ("optimizer_iterations", self.operon.get("optimizer_iterations"), 0),
+                                ("max_evaluations", self.max_evaluations, 1), ("chunks", self.chunks, 1),
+                                ("patience", self.patience, 1), ("max_time", self.max_time, 0)):
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < low):
                 kind = "a positive" if low else "a non-negative"
                 raise ConfigError(f"dynamics_model.regressor.{key} must be {kind} integer, got {value!r}.")
+        for key, value, valid, text in (
+                ("row_evaluations", self.row_evaluations, lambda v: v is None or v > 0, "a positive number or null"),
+                ("retry_r2", self.retry_r2, lambda v: v <= 1, "a number <= 1"),
+                ("retry_factor", self.retry_factor, lambda v: v >= 1, "a number >= 1")):
+            if not (value is None or (not isinstance(value, bool) and isinstance(value, (int, float)))) \
+                    or not valid(value):
+                raise ConfigError(f"dynamics_model.regressor.{key} must be {text}, got {value!r}.")
+
+    def budget(self, rows: int) -> int:
+        """The evaluations of one fit on ``rows`` rows, before any retry."""
+        if self.row_evaluations is None:
+            return self.max_evaluations
+        return max(1, min(self.max_evaluations, int(self.row_evaluations / (rows + OVERHEAD_ROWS))))
+
+    def fit(self, X: np.ndarray, y: np.ndarray,
+            eval_set: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> "OperonRegressor":
+        self.check_params()
+        X, y = np.asarray(X, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        held_out = eval_set is not None and len(eval_set[1]) > 0
+        budget = self.budget(len(X))
+        piece = max(1, math.ceil(budget / self.chunks))
+        search = pyoperon.sklearn.SymbolicRegressor(**self.operon, max_evaluations=piece, warm_start=True)
+        start, limit, spent, pieces, stale = time.perf_counter(), budget, 0, 0, 0
+        best_error, choice = math.inf, None
+        while spent < limit:
+            if self.max_time is not None:
+                left = self.max_time - (time.perf_counter() - start)
+                if pieces and left < 1:
+                    break
+                search.set_params(max_time=max(1, int(left)))
+            seed = None if self.random_state is None else (self.random_state + pieces) % 2**63
+            search.set_params(random_state=seed)
+            search.fit(X, y)
+            spent, pieces = spent + piece, pieces + 1
+            front, trees = self._front(search, eval_set if held_out else None)
+            chosen = select_from_front(front, "best" if held_out else "bic")
+            choice, self.model_ = front[chosen], trees[chosen]
+            if not held_out:
+                continue
+            error = choice.error / max(float(np.var(eval_set[1])), 1e-300)
+            stale = 0 if error < best_error * 0.99 else stale + 1
+            best_error = min(best_error, error)
+            if best_error <= 1e-14 or stale >= self.patience:
+                break
+            if spent >= limit == budget and 1 - best_error < self.retry_r2:
+                limit = int(budget * self.retry_factor)
+        self._search = search
+        self.expression_ = choice.expression
+        self.front_ = sorted(front, key=lambda e: (e.size, e.error))
+        self.stats_ = {"evaluations": spent, "pieces": pieces, "budget": budget,
+                       "heldout_nmse": best_error if held_out else None, "seconds": time.perf_counter() - start}
+        return self
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        return self._search.evaluate_model(self.model_, np.asarray(X, dtype=np.float64)).astype(np.float64)
+
+    @staticmethod
+    def _front(search, eval_set) -> Tuple[List[FrontEntry], list]:
+        entries, trees = [], []
+        for model in search.pareto_front_:
+            expression = tree_expression(model["tree"], search.variables_, search.n_features_in_)
+            criteria = {"bic": model["bayesian_information_criterion"], "mdl": model["minimum_description_length"]}
+            if eval_set is None:
+                entries.append(FrontEntry(expression, len(expression.nodes), criteria=criteria))
+            else:
+                predicted = search.evaluate_model(model["tree"], eval_set[0]).astype(np.float64)
+                entries.append(FrontEntry.scored(expression, len(expression.nodes), (predicted - eval_set[1]) ** 2,
+                                                 criteria))
+            trees.append(model["tree"])
+        return entries, trees
 
 
 def tree_expression(tree, variables: Dict[int, str], n_inputs: int) -> Expression:

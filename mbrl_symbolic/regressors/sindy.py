@@ -55,7 +55,8 @@ class SINDyRegressor:
             blocks.append(self.fourier_.transform(X))
         return np.asarray(np.hstack(blocks))  # plain ndarray, not pysindy's AxesArray
 
-    def fit(self, X: np.ndarray, y: np.ndarray) -> "SINDyRegressor":
+    def fit(self, X: np.ndarray, y: np.ndarray, eval_set=None) -> "SINDyRegressor":
+        """Fits on all of ``X``, ``y``; STLSQ has no use for held-out rows (``eval_set``)."""
         self.check_params()
         X = np.asarray(X, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64).reshape(-1)

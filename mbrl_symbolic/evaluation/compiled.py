@@ -1,0 +1,216 @@
+"""The planner's fast path: every member's expressions as one generated C function, compiled once
+per set of expressions with the system's C compiler and called through ctypes.
+
+One call evaluates each row with the member it is routed to and applies the guard (non-finite
+values replaced and counted, the clip band) in the same loop, in double precision, for float32 or
+float64 rows on the CPU. The constants are passed at every call, so refitted constants need no
+rebuild; the shared library is cached by the hash of its source. Without a C compiler, or on any
+other device, or when gradients are needed, the traced torch path serves instead (one log line).
+"""
+import ctypes
+import hashlib
+import logging
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from typing import List, Optional, Sequence
+
+import torch
+
+from mbrl_symbolic.expression import ARITY, Expression
+
+from .base import Evaluator
+from .guard import OutputGuard
+from .traced import TracedEvaluator
+
+log = logging.getLogger(__name__)
+
+_C_UNARY = {
+    "neg": "(-{})", "abs": "fabs({})", "acos": "acos({})", "asin": "asin({})", "atan": "atan({})", "cbrt": "cbrt({})",
+    "ceil": "ceil({})", "cos": "cos({})", "cosh": "cosh({})", "exp": "exp({})", "floor": "floor({})", "log": "log({})",
+    "logabs": "log(fabs({}))", "log1p": "log1p({})", "sin": "sin({})", "sinh": "sinh({})", "sqrt": "sqrt({})",
+    "sqrtabs": "sqrt(fabs({}))", "square": "sq({})", "tan": "tan({})", "tanh": "tanh({})",
+}
+_C_BINARY = {
+    "add": "({} + {})", "sub": "({} - {})", "mul": "({} * {})", "div": "({} / {})", "aq": "aq({}, {})",
+    "pow": "pow({}, {})", "powabs": "pow(fabs({}), {})", "fmin": "fmin({}, {})", "fmax": "fmax({}, {})",
+}
+assert set(_C_UNARY) | set(_C_BINARY) == set(ARITY) - {"var", "const"}
+
+_PRELUDE = """#include <math.h>
+#include <stdint.h>
+static inline double sq(double a) { return a * a; }
+static inline double aq(double a, double b) { return a / sqrt(1.0 + b * b); }
+"""
+# One function per row type; T is the type of x and out.
+_FUNCTION = """
+int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int64_t *members, const double *c,
+                      const double *low, const double *high, const double *fallback, T *out) {{
+    int64_t bad = 0;
+    double y[{n_out}];
+    for (int64_t i = 0; i < n; i++) {{
+        const T *r = x + i * {n_in};
+        switch (members[positions[i]]) {{
+{cases}
+        }}
+        for (int o = 0; o < {n_out}; o++) {{
+            double v = y[o];
+            if (!isfinite(v)) {{ v = fallback[o]; bad++; }}
+            out[i * {n_out} + o] = (T)(v < low[o] ? low[o] : (v > high[o] ? high[o] : v));
+        }}
+    }}
+    return bad;
+}}
+"""
+
+
+def c_source(members: Sequence[Sequence[Expression]]) -> str:
+    """The C source of the routed, guarded evaluation of ``members[m][o]``."""
+    cases, offset = [], 0
+    for m, row in enumerate(members):
+        lines = []
+        for o, expr in enumerate(row):
+            lines.append(f"            y[{o}] = {_c_expression(expr, offset)};")
+            offset += len(expr.constants)
+        cases.append(f"        case {m}:\n" + "\n".join(lines) + "\n            break;")
+    n_in, n_out = members[0][0].n_inputs, len(members[0])
+    body = "".join(
+        f"#define T {ctype}\n" + _FUNCTION.format(name=name, n_in=n_in, n_out=n_out, cases="\n".join(cases)) + "#undef T\n"
+        for name, ctype in (("f32", "float"), ("f64", "double")))
+    return _PRELUDE + body
+
+
+def _c_expression(expr: Expression, offset: int) -> str:
+    stack: List[str] = []
+    position = offset + len(expr.constants)
+    for node in reversed(expr.nodes):
+        op = node[0]
+        if op == "var":
+            stack.append(f"(double)r[{int(node[1])}]")
+        elif op == "const":
+            position -= 1
+            stack.append(f"c[{position}]")
+        elif ARITY[op] == 1:
+            stack.append(_C_UNARY[op].format(stack.pop()))
+        else:
+            left = stack.pop()
+            stack.append(_C_BINARY[op].format(left, stack.pop()))
+    return stack[0]
+
+
+def compiler() -> Optional[str]:
+    """The C compiler the fast path uses: ``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH."""
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def _cache_dir() -> pathlib.Path:
+    root = os.environ.get("MBRL_SYMBOLIC_CACHE") or os.path.join(tempfile.gettempdir(), f"mbrl_symbolic_{os.getuid()}")
+    path = pathlib.Path(root)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def build(source: str) -> ctypes.CDLL:
+    """Compiles ``source`` into a shared library (cached by its hash) and loads it.
+
+    Raises:
+        RuntimeError: when there is no C compiler or it fails.
+    """
+    cc = compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
+    digest = hashlib.sha256((source + sys.platform + os.uname().machine).encode()).hexdigest()[:24]
+    library = _cache_dir() / f"members_{digest}.so"
+    if not library.exists():
+        src = library.with_suffix(f".{os.getpid()}.c")
+        src.write_text(source)
+        tmp = library.with_suffix(f".{os.getpid()}.so")
+        done = subprocess.run([cc, "-O2", "-fno-math-errno", "-shared", "-fPIC", "-o", str(tmp), str(src), "-lm"],
+                              capture_output=True, text=True)
+        src.unlink(missing_ok=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"{cc} failed: {done.stderr.strip()[:500]}")
+        os.replace(tmp, library)  # atomic: a concurrent process sees the whole library or none
+        _prune(library.parent)
+    lib = ctypes.CDLL(str(library))
+    for name in ("routed_f32", "routed_f64"):
+        fn = getattr(lib, name)
+        fn.restype = ctypes.c_int64
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_int64] + [ctypes.c_void_p] * 7
+    return lib
+
+
+def _prune(folder: pathlib.Path, keep: int = 256) -> None:
+    """Keeps the ``keep`` most recently built libraries: every round with new expressions adds one."""
+    libraries = sorted(folder.glob("members_*.so"), key=lambda p: p.stat().st_mtime)
+    for old in libraries[:-keep]:
+        old.unlink(missing_ok=True)
+
+
+class CompiledEvaluator(Evaluator):
+    """The traced torch evaluator, plus a compiled C function for :meth:`routed` on CPU rows that
+    need no gradient (the planner's calls under ``torch.no_grad``). The library is built on the
+    first such call; ``build_seconds`` records what that cost (0 when cached).
+
+    Args:
+        members (sequence of sequences of Expression): ``members[m][o]``.
+    """
+
+    _unavailable_logged = False
+
+    def __init__(self, members: Sequence[Sequence[Expression]]):
+        super().__init__(members)
+        self.torch = TracedEvaluator(members)
+        self._lib: Optional[ctypes.CDLL] = None
+        self._failed = False
+        self.build_seconds: Optional[float] = None
+
+    def member(self, m: int, x: torch.Tensor, constants: torch.Tensor) -> torch.Tensor:
+        return self.torch.member(m, x, constants)
+
+    def routed(self, members: Sequence[int], x: torch.Tensor, constants: torch.Tensor, positions: torch.Tensor,
+               guard: Optional[OutputGuard] = None) -> torch.Tensor:
+        lib = None if x.device.type != "cpu" or (torch.is_grad_enabled() and (x.requires_grad or constants.requires_grad)) \
+            or x.dtype not in (torch.float32, torch.float64) else self._library()
+        if lib is None:
+            return super().routed(members, x, constants, positions, guard)
+        x = x.contiguous()
+        positions = positions.to(torch.int64).contiguous()
+        elites = torch.tensor(list(members), dtype=torch.int64)
+        c = constants.detach().to(torch.float64).contiguous()
+        if guard is None:
+            low = torch.full((self.n_outputs,), -torch.inf, dtype=torch.float64)
+            high, fallback = -low, torch.zeros(self.n_outputs, dtype=torch.float64)
+        else:
+            low, high, fallback = guard.output_low, guard.output_high, guard.output_fallback
+        out = torch.empty(x.shape[0], self.n_outputs, dtype=x.dtype)
+        fn = lib.routed_f32 if x.dtype == torch.float32 else lib.routed_f64
+        bad = fn(x.data_ptr(), x.shape[0], positions.data_ptr(), elites.data_ptr(), c.data_ptr(), low.data_ptr(),
+                 high.data_ptr(), fallback.data_ptr(), out.data_ptr())
+        if guard is not None:
+            guard.nonfinite_outputs += bad
+        return out
+
+    def _library(self) -> Optional[ctypes.CDLL]:
+        if self._lib is None and not self._failed:
+            start = time.perf_counter()
+            try:
+                self._lib = build(c_source(self.members))
+                self.build_seconds = time.perf_counter() - start
+            except (RuntimeError, OSError) as e:
+                self._failed = True
+                if not CompiledEvaluator._unavailable_logged:
+                    CompiledEvaluator._unavailable_logged = True
+                    log.info("compiled planner path unavailable (%s); planning runs on the torch path", e)
+        return self._lib
+
+    def __getstate__(self):
+        # A loaded library does not pickle or deep-copy; it is loaded again (from the cache) on use.
+        return {**self.__dict__, "_lib": None}
