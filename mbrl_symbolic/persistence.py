@@ -36,6 +36,8 @@ class ModelState:
             does not refit).
         fronts: ``fronts[m][o]``, the candidates ``members[m][o]`` was chosen from (empty
             before the first round and for files of version 1).
+        errors: ``errors[m][o]``, the held-out mean squared error of ``members[m][o]`` (NaN:
+            unknown; empty before the first round and for files of version 1).
     """
 
     members: List[List[Expression]]
@@ -46,6 +48,7 @@ class ModelState:
     fit_rounds: int
     fingerprint: str
     fronts: List[List[List[FrontEntry]]] = field(default_factory=list)
+    errors: List[List[float]] = field(default_factory=list)
 
 
 def _number(value: float) -> Any:
@@ -69,6 +72,7 @@ def to_document(state: ModelState, in_size: int, out_size: int) -> Dict[str, Any
         "fronts": [[[{"size": e.size, "error": _number(e.error), "se": _number(e.se),
                       "criteria": {k: _number(v) for k, v in e.criteria.items()}, "expression": e.expression.to_json()}
                      for e in front] for front in row] for row in state.fronts],
+        "errors": [[_number(e) for e in row] for row in state.errors],
     }
 
 
@@ -106,6 +110,12 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
             not isinstance(row, list) or len(row) != out_size or any(not isinstance(f, list) for f in row)
             for row in fronts))):
         raise ModelFileError(f"fronts must be empty or {ensemble_size} lists of {out_size} lists of candidates")
+    errors = doc.get("errors", []) if doc["version"] >= 2 else []
+    if not isinstance(errors, list) or (errors and (len(errors) != ensemble_size or any(
+            not isinstance(row, list) or len(row) != out_size or any(
+                e is not None and (type(e) not in (int, float) or not math.isfinite(e)) for e in row)
+            for row in errors))):
+        raise ModelFileError(f"errors must be empty or {ensemble_size} lists of {out_size} numbers or nulls")
     try:
         parsed = [[Expression.from_json(e, in_size) for e in row] for row in members]
         parsed_fronts = [[[_entry(e, in_size) for e in front] for front in row] for row in fronts]
@@ -114,7 +124,8 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
     return ModelState(members=parsed, elite_models=list(elites), output_low=[float(v) for v in doc["output_low"]],
                       output_high=[float(v) for v in doc["output_high"]],
                       output_fallback=[float(v) for v in doc["output_fallback"]], fit_rounds=doc["fit_rounds"],
-                      fingerprint=doc["fingerprint"], fronts=parsed_fronts)
+                      fingerprint=doc["fingerprint"], fronts=parsed_fronts,
+                      errors=[[math.nan if e is None else float(e) for e in row] for row in errors])
 
 
 def _entry(doc: Any, in_size: int) -> FrontEntry:

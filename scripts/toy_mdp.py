@@ -25,7 +25,7 @@ import _common
 from mbrl_symbolic.envs.toy_1d import toy_1d_reward
 
 FIELDS = ["model", "random_transitions", "seed", "episode", "start_state", "episode_return",
-          "optimal_return", "fraction_of_optimal", "train_s"]
+          "optimal_return", "fraction_of_optimal", "reward_nmse_extrapolation", "train_s"]
 S_PLOT = np.linspace(-11, 11, 1101)
 
 
@@ -79,21 +79,27 @@ def run(args: argparse.Namespace, model_name: str, n: int, seed: int) -> list:
     model = _common.build_model(cfg, env)
     train_s = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer)
     _, agent = _common.build_agent(cfg, env, model, term_fn, reward_fn)
-    rows, episodes = [], []
-    for episode in range(args.eval_episodes):
-        states, rewards = _common.run_episode(env, agent, seed=10_000 + 100 * seed + episode)
-        best = optimal(states[0])
-        episodes.append({"states": states, "rewards": rewards, "return": sum(rewards), "optimal": best})
-        rows.append({"model": model_name, "random_transitions": n, "seed": seed, "episode": episode,
-                     "start_state": states[0], "episode_return": sum(rewards), "optimal_return": best,
-                     "fraction_of_optimal": sum(rewards) / best, "train_s": round(train_s, 2)})
-        print(rows[-1], flush=True)
     # Each member's learned reward at a = 0 (the paper's top row), through the wrapper's own input
-    # processing, so the MLP sees normalised inputs and the symbolic model raw ones.
+    # processing, so the MLP sees normalised inputs and the symbolic model raw ones; the best
+    # elite's normalised MSE against the true law on s in [-6, 6] measures extrapolation.
     with torch.no_grad():
         grid = torch.tensor(S_PLOT[:, None], dtype=torch.float32)
         member_out = model.model.forward(model._get_model_input(grid, torch.zeros_like(grid)),
                                          use_propagation=False)[0]
+    inside = np.abs(S_PLOT) <= 6
+    best = member_out[model.model.elite_models[0], :, -1].double().numpy()[inside]
+    true = toy_1d_reward(S_PLOT[inside])
+    extrapolation = float(np.mean((best - true) ** 2) / np.var(true))
+    rows, episodes = [], []
+    for episode in range(args.eval_episodes):
+        states, rewards = _common.run_episode(env, agent, seed=10_000 + 100 * seed + episode)
+        best_return = optimal(states[0])
+        episodes.append({"states": states, "rewards": rewards, "return": sum(rewards), "optimal": best_return})
+        rows.append({"model": model_name, "random_transitions": n, "seed": seed, "episode": episode,
+                     "start_state": states[0], "episode_return": sum(rewards), "optimal_return": best_return,
+                     "fraction_of_optimal": sum(rewards) / best_return, "reward_nmse_extrapolation": extrapolation,
+                     "train_s": round(train_s, 2)})
+        print(rows[-1], flush=True)
     data = buffer.get_all()
     (args.out / "curves" / f"{model_name}_{n}_seed{seed}.json").write_text(json.dumps({
         "model": model_name, "random_transitions": n, "seed": seed,
@@ -146,10 +152,14 @@ def summarise(csv_file: pathlib.Path, md: pathlib.Path) -> None:
     for model in sorted({r["model"] for r in rows}):
         for n in sorted({int(r["random_transitions"]) for r in rows if r["model"] == model}, reverse=True):
             sel = [r for r in rows if r["model"] == model and int(r["random_transitions"]) == n]
-            table.append([model, n, len({r["seed"] for r in sel}),
-                          _common.median_range([float(r["fraction_of_optimal"]) for r in sel], "{:.3f}")])
+            per_seed = {r["seed"]: r.get("reward_nmse_extrapolation") for r in sel}
+            nmse = [float(v) for v in per_seed.values() if v not in (None, "")]
+            table.append([model, n, len(per_seed),
+                          _common.median_range([float(r["fraction_of_optimal"]) for r in sel], "{:.3f}"),
+                          _common.median_range(nmse, "{:.1e}")])
     text = _common.markdown_table(["model", "random transitions", "seeds",
-                                   "fraction of optimal: median [min, max] over episodes"], table)
+                                   "fraction of optimal: median [min, max] over episodes",
+                                   "reward NMSE on s in [-6, 6], a = 0 (best elite, per seed)"], table)
     md.write_text(text)
     print(text)
 

@@ -23,7 +23,7 @@ import _common
 from mbrl_symbolic.equations import to_sympy
 from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.envs.toy_1d import toy_1d_reward
-from mbrl_symbolic.fitting import fit_output
+from mbrl_symbolic.fitting import FitSettings, fit_output
 
 TOY_SYMBOLS = "add,sub,mul,div,constant,variable,sin,exp,abs"
 BUDGETS = [
@@ -61,7 +61,7 @@ def main() -> None:
                 "_target_": "mbrl_symbolic.regressors.OperonRegressor", "allowed_symbols": TOY_SYMBOLS,
                 "generations": 10000, "max_time": 600, "objectives": ["r2"], "n_threads": args.n_threads, **budget})
             start = time.perf_counter()
-            expr, _, _ = fit_output(x, data.rewards.astype(np.float64), regressor, random_state=seed)
+            expr = fit_output(x, data.rewards.astype(np.float64), FitSettings(regressor), random_state=seed).expression
             wall = time.perf_counter() - start
             law = compile_expression(expr, 0)
             constants = torch.tensor(expr.constants, dtype=torch.float64)

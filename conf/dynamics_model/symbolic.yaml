@@ -34,6 +34,17 @@ dynamics_model:
   # With `div` among the symbols: pass over candidates whose divisor has a zero in the data's box
   # widened by this fraction of its width on each side, where CEM samples (null: keep them).
   pole_margin: ${oc.select:overrides.symbolic_pole_margin,0.5}
+  # Each search sees at most this many of a member's rows; the chosen law's constants are then
+  # fitted on all of them, so a round's cost stops growing with the data (null: all rows).
+  search_rows: ${oc.select:overrides.symbolic_search_rows,1000}
+  # Before searching, keep last round's law (constants refitted on the new rows) when its
+  # held-out error is at most (1 + reuse_tolerance) x what it was (null: search every round).
+  reuse_tolerance: ${oc.select:overrides.symbolic_reuse_tolerance,1.0}
+  # Where a round's fits run: serial, processes (n_jobs worker processes) or ray (Ray tasks on
+  # ray_address, or a local instance of n_jobs CPUs). Each fit uses regressor.n_threads threads.
+  fit_backend: ${oc.select:overrides.symbolic_fit_backend,serial}
+  n_jobs: ${oc.select:overrides.symbolic_n_jobs,2}
+  ray_address: ${oc.select:overrides.symbolic_ray_address,null}
   # What MBRL-lib's wrapper does to the inputs: the model refuses normalised inputs (it standardises
   # itself) and names processed observations u_0, u_1, ... in its equations.
   # The planner's no-grad CPU calls as one compiled C function per round (compiled), or traced

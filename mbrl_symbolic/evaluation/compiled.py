@@ -12,12 +12,13 @@ import hashlib
 import logging
 import os
 import pathlib
+import platform
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
-from typing import List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import torch
 
@@ -43,26 +44,37 @@ assert set(_C_UNARY) | set(_C_BINARY) == set(ARITY) - {"var", "const"}
 
 _PRELUDE = """#include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
 static inline double sq(double a) { return a * a; }
 static inline double aq(double a, double b) { return a / sqrt(1.0 + b * b); }
 """
-# One function per row type; T is the type of x and out.
+# One function per row type T (of x and out). Rows are first put in order of their member (a
+# counting sort), so that each member's loop runs without a branch on the member.
 _FUNCTION = """
+{members}
 int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int64_t *members, const double *c,
                       const double *low, const double *high, const double *fallback, T *out) {{
-    int64_t bad = 0;
+    int64_t bad = 0, start[{n_members} + 1] = {{0}}, fill[{n_members}];
+    int64_t *order = malloc(sizeof(int64_t) * (n > 0 ? n : 1));
+    if (order == NULL) return -1;
+    for (int64_t i = 0; i < n; i++) start[positions[i] + 1]++;
+    for (int k = 0; k < {n_members}; k++) {{ start[k + 1] += start[k]; fill[k] = start[k]; }}
+    for (int64_t i = 0; i < n; i++) order[fill[positions[i]]++] = i;
     double y[{n_out}];
-    for (int64_t i = 0; i < n; i++) {{
-        const T *r = x + i * {n_in};
-        switch (members[positions[i]]) {{
+    for (int k = 0; k < {n_members}; k++) {{
+        for (int64_t j = start[k]; j < start[k + 1]; j++) {{
+            int64_t i = order[j];
+            switch (members[k]) {{
 {cases}
-        }}
-        for (int o = 0; o < {n_out}; o++) {{
-            double v = y[o];
-            if (!isfinite(v)) {{ v = fallback[o]; bad++; }}
-            out[i * {n_out} + o] = (T)(v < low[o] ? low[o] : (v > high[o] ? high[o] : v));
+            }}
+            for (int o = 0; o < {n_out}; o++) {{
+                double v = y[o];
+                if (!isfinite(v)) {{ v = fallback[o]; bad++; }}
+                out[i * {n_out} + o] = (T)(v < low[o] ? low[o] : (v > high[o] ? high[o] : v));
+            }}
         }}
     }}
+    free(order);
     return bad;
 }}
 """
@@ -70,17 +82,21 @@ int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int
 
 def c_source(members: Sequence[Sequence[Expression]]) -> str:
     """The C source of the routed, guarded evaluation of ``members[m][o]``."""
-    cases, offset = [], 0
+    bodies, offset = [], 0
+    n_in, n_out = members[0][0].n_inputs, len(members[0])
     for m, row in enumerate(members):
         lines = []
         for o, expr in enumerate(row):
-            lines.append(f"            y[{o}] = {_c_expression(expr, offset)};")
+            lines.append(f"    y[{o}] = {_c_expression(expr, offset)};")
             offset += len(expr.constants)
-        cases.append(f"        case {m}:\n" + "\n".join(lines) + "\n            break;")
-    n_in, n_out = members[0][0].n_inputs, len(members[0])
-    body = "".join(
-        f"#define T {ctype}\n" + _FUNCTION.format(name=name, n_in=n_in, n_out=n_out, cases="\n".join(cases)) + "#undef T\n"
-        for name, ctype in (("f32", "float"), ("f64", "double")))
+        bodies.append("\n".join(lines))
+    body = ""
+    for name, ctype in (("f32", "float"), ("f64", "double")):
+        functions = "\n".join(f"static inline void member_{name}_{m}(const T *r, const double *c, double *y) {{\n{b}\n}}"
+                               for m, b in enumerate(bodies))
+        cases = "\n".join(f"            case {m}: member_{name}_{m}(x + i * {n_in}, c, y); break;" for m in range(len(bodies)))
+        body += f"#define T {ctype}\n" + _FUNCTION.format(name=name, n_members=len(bodies), n_out=n_out, members=functions,
+                                                         cases=cases) + "#undef T\n"
     return _PRELUDE + body
 
 
@@ -126,14 +142,15 @@ def build(source: str) -> ctypes.CDLL:
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
-    digest = hashlib.sha256((source + sys.platform + os.uname().machine).encode()).hexdigest()[:24]
+    # -march=native tunes the library to this CPU, so the host is part of its name.
+    digest = hashlib.sha256((source + sys.platform + platform.node() + platform.machine()).encode()).hexdigest()[:24]
     library = _cache_dir() / f"members_{digest}.so"
     if not library.exists():
         src = library.with_suffix(f".{os.getpid()}.c")
         src.write_text(source)
         tmp = library.with_suffix(f".{os.getpid()}.so")
-        done = subprocess.run([cc, "-O2", "-fno-math-errno", "-shared", "-fPIC", "-o", str(tmp), str(src), "-lm"],
-                              capture_output=True, text=True)
+        done = subprocess.run([cc, "-O3", "-march=native", "-fno-math-errno", "-shared", "-fPIC", "-o", str(tmp), str(src),
+                               "-lm"], capture_output=True, text=True)
         src.unlink(missing_ok=True)
         if done.returncode != 0:
             raise RuntimeError(f"{cc} failed: {done.stderr.strip()[:500]}")
@@ -170,6 +187,7 @@ class CompiledEvaluator(Evaluator):
         self.torch = TracedEvaluator(members)
         self._lib: Optional[ctypes.CDLL] = None
         self._failed = False
+        self._positions_of: Dict[Tuple[int, ...], torch.Tensor] = {}
         self.build_seconds: Optional[float] = None
 
     def member(self, m: int, x: torch.Tensor, constants: torch.Tensor) -> torch.Tensor:
@@ -183,7 +201,10 @@ class CompiledEvaluator(Evaluator):
             return super().routed(members, x, constants, positions, guard)
         x = x.contiguous()
         positions = positions.to(torch.int64).contiguous()
-        elites = torch.tensor(list(members), dtype=torch.int64)
+        key = tuple(members)
+        elites = self._positions_of.get(key)
+        if elites is None:
+            elites = self._positions_of[key] = torch.tensor(key, dtype=torch.int64)
         c = constants.detach().to(torch.float64).contiguous()
         if guard is None:
             low = torch.full((self.n_outputs,), -torch.inf, dtype=torch.float64)
@@ -194,6 +215,8 @@ class CompiledEvaluator(Evaluator):
         fn = lib.routed_f32 if x.dtype == torch.float32 else lib.routed_f64
         bad = fn(x.data_ptr(), x.shape[0], positions.data_ptr(), elites.data_ptr(), c.data_ptr(), low.data_ptr(),
                  high.data_ptr(), fallback.data_ptr(), out.data_ptr())
+        if bad < 0:
+            raise MemoryError("the compiled planner path could not allocate its row order")
         if guard is not None:
             guard.nonfinite_outputs += bad
         return out

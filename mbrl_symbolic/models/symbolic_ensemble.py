@@ -1,6 +1,7 @@
 """A bootstrap ensemble of symbolic world models that MBRL-lib's stock PETS trains unchanged."""
 import hashlib
 import logging
+import math
 import pathlib
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
@@ -15,7 +16,8 @@ from mbrl_symbolic import equations, persistence
 from mbrl_symbolic.checks import ConfigError, check_int, check_positive_seconds
 from mbrl_symbolic.evaluation import EVALUATORS, Evaluator, OutputGuard
 from mbrl_symbolic.expression import Expression
-from mbrl_symbolic.fitting import RoundResult, canonical_rows, fit_round
+from mbrl_symbolic.backends import BACKENDS, Backend, make_backend
+from mbrl_symbolic.fitting import FitSettings, RoundResult, canonical_rows, fit_round
 from mbrl_symbolic.persistence import ModelFileError, ModelState
 from mbrl_symbolic.regressors import SELECTION_RULES, FrontEntry, RegressorCfg, check_regressor
 
@@ -76,6 +78,16 @@ class SymbolicEnsemble(Ensemble):
         pole_margin (float, optional): candidates whose divisor has a zero in the data's box widened
             by this fraction of its width on each side are passed over (see
             :func:`mbrl_symbolic.fitting.has_pole`); ``None`` keeps them. Defaults to 0.5.
+        search_rows (int, optional): each search sees at most this many of a member's rows, and the
+            chosen expression's constants are then fitted on all of them; ``None``: all rows.
+        reuse_tolerance (float, optional): before searching, the previous round's expression is
+            refitted on the member's new rows and kept if its held-out error is at most
+            ``1 + reuse_tolerance`` times what it was; ``None`` searches every output every round.
+        fit_backend (str): where a round's fits run: ``serial``, ``processes`` (``n_jobs`` worker
+            processes) or ``ray`` (Ray tasks on the cluster at ``ray_address``, or a local instance
+            of ``n_jobs`` CPUs); every backend gives the same equations for the same seed.
+        n_jobs (int): fits at a time for ``processes`` and a local Ray instance.
+        ray_address (str, optional): the Ray cluster to join (``ray.init(address=...)``).
         normalized_inputs (bool): whether MBRL-lib's wrapper normalises the inputs
             (``algorithm.normalize``). Must be false: the model standardises its inputs itself and
             writes its equations in the environment's raw variables.
@@ -108,6 +120,11 @@ class SymbolicEnsemble(Ensemble):
         fit_time_limit: Optional[float] = None,
         model_selection: str = "one_se",
         pole_margin: Optional[float] = 0.5,
+        search_rows: Optional[int] = None,
+        reuse_tolerance: Optional[float] = None,
+        fit_backend: str = "serial",
+        n_jobs: int = 1,
+        ray_address: Optional[str] = None,
         normalized_inputs: bool = False,
         obs_process_fn: Optional[str] = None,
         env: Optional[str] = None,
@@ -131,6 +148,14 @@ class SymbolicEnsemble(Ensemble):
         if pole_margin is not None and (isinstance(pole_margin, bool) or not isinstance(pole_margin, (int, float))
                                         or not 0 <= pole_margin < 1e6):
             raise ConfigError(f"dynamics_model.pole_margin must be a number >= 0 or null, got {pole_margin!r}.")
+        if fit_backend not in BACKENDS:
+            raise ConfigError(f"dynamics_model.fit_backend={fit_backend!r}; use one of {', '.join(BACKENDS)}.")
+        check_int("dynamics_model.n_jobs", n_jobs, 1)
+        if search_rows is not None:
+            check_int("dynamics_model.search_rows", search_rows, 2)
+        if reuse_tolerance is not None and (isinstance(reuse_tolerance, bool) or not isinstance(
+                reuse_tolerance, (int, float)) or not 0 <= reuse_tolerance < math.inf):
+            raise ConfigError(f"dynamics_model.reuse_tolerance must be a number >= 0 or null, got {reuse_tolerance!r}.")
         if evaluator not in EVALUATORS:
             raise ConfigError(f"dynamics_model.evaluator={evaluator!r}; use one of {', '.join(EVALUATORS)}.")
         if normalized_inputs:
@@ -154,9 +179,11 @@ class SymbolicEnsemble(Ensemble):
                         fit_time_limit, self.regressor_cfg._target_)
             fit_time_limit = None
         self.fit_time_limit = fit_time_limit
-        self.model_selection = model_selection
+        self.settings = FitSettings(self.regressor_cfg, model_selection, None if pole_margin is None else float(pole_margin),
+                                    search_rows, None if reuse_tolerance is None else float(reuse_tolerance))
         self.evaluator_cls = EVALUATORS[evaluator]
-        self.pole_margin = None if pole_margin is None else float(pole_margin)
+        self.fit_backend, self.n_jobs, self.ray_address = fit_backend, n_jobs, ray_address
+        self._backend: Optional[Backend] = None
         self.seed = 0 if seed is None else int(seed)
         self.variables = equations.model_variables(in_size, obs_size, obs_names, act_names, obs_process_fn,
                                                    target_is_delta, no_delta_list, learned_rewards, env)
@@ -169,6 +196,7 @@ class SymbolicEnsemble(Ensemble):
         self.fit_rounds = self.dropped_rows = self.time_bound_fits = 0
         self._fingerprint = ""
         self.fronts: List[List[List[FrontEntry]]] = []
+        self.errors: List[List[float]] = []
         self._pending: List[Tuple[np.ndarray, np.ndarray]] = []
         self._version = 0
         # (expressions version, per-member sum of squared errors, number of scores) of the
@@ -244,18 +272,21 @@ class SymbolicEnsemble(Ensemble):
             return
         x = np.concatenate([p[0] for p in self._pending], axis=1)
         y = np.concatenate([p[1] for p in self._pending], axis=1)
-        self._pending = []
         data = [canonical_rows(x[m], y[m]) for m in range(self.num_members)]
         fingerprint = hashlib.sha256(b"".join(d[0].tobytes() + d[1].tobytes() for d in data)).hexdigest()
         if fingerprint != self._fingerprint:  # else: a later epoch of the same round
-            self._use_round(fit_round(data, self.regressor_cfg, seed=self.seed, round_index=self.fit_rounds,
-                                      time_limit=self.fit_time_limit, selection=self.model_selection,
-                                      pole_margin=self.pole_margin))
+            if self._backend is None:
+                self._backend = make_backend(self.fit_backend, self.n_jobs, self.ray_address)
+            previous = (self.expressions(), self.errors) if self.errors else None
+            self._use_round(fit_round(data, self.settings, seed=self.seed, round_index=self.fit_rounds,
+                                      time_limit=self.fit_time_limit, previous=previous, backend=self._backend,
+                                      names=[str(e.lhs) for e in self.variables.equations(self.expressions()[0])]))
             self._fingerprint = fingerprint
+        self._pending = []  # only once the round succeeded: a failed one leaves the rows to refit
 
     def _use_round(self, result: RoundResult):
         self._set_expressions(result.members)
-        self.fronts = result.fronts
+        self.fronts, self.errors = result.fronts, result.errors
         self.guard.set_band(result.target_low, result.target_high, result.target_mean)
         self.fit_rounds += 1
         self.dropped_rows += result.dropped_rows
@@ -289,11 +320,11 @@ class SymbolicEnsemble(Ensemble):
             propagation_indices = self.sample_propagation_indices(x.shape[0], rng)
         elif propagation_indices is None:
             raise ValueError("propagation_method='fixed_model' needs the propagation_indices of reset_1d().")
-        if propagation_indices.shape != (x.shape[0],) or propagation_indices.dtype.is_floating_point:
+        elif propagation_indices.shape != (x.shape[0],) or propagation_indices.dtype.is_floating_point:
             raise ValueError(f"propagation_indices must be integers of shape ({x.shape[0]},), "
                              f"got {propagation_indices.dtype} of shape {tuple(propagation_indices.shape)}.")
-        if propagation_indices.numel() and not (0 <= propagation_indices.min() and
-                                                propagation_indices.max() < len(self.elite_models)):
+        elif propagation_indices.numel() and not (0 <= propagation_indices.min() and
+                                                  propagation_indices.max() < len(self.elite_models)):
             raise ValueError(f"propagation_indices must lie in [0, {len(self.elite_models)}) (positions among the "
                              "elites); sample them with reset_1d() after the last training round.")
         return self._evaluator.routed(self.elite_models, x, self.constants, propagation_indices, self.guard), None
@@ -343,7 +374,7 @@ class SymbolicEnsemble(Ensemble):
     def _state(self) -> ModelState:
         g = self.guard
         return ModelState(self.expressions(), list(self.elite_models), g.output_low.tolist(), g.output_high.tolist(),
-                          g.output_fallback.tolist(), self.fit_rounds, self._fingerprint, self.fronts)
+                          g.output_fallback.tolist(), self.fit_rounds, self._fingerprint, self.fronts, self.errors)
 
     def get_extra_state(self) -> Dict[str, Any]:
         return persistence.to_document(self._state(), self.in_size, self.out_size)
@@ -355,7 +386,7 @@ class SymbolicEnsemble(Ensemble):
         for name in ("output_low", "output_high", "output_fallback"):
             getattr(self.guard, name).copy_(torch.tensor(getattr(parsed, name), dtype=torch.float64))
         self.fit_rounds, self._fingerprint, self._pending = parsed.fit_rounds, parsed.fingerprint, []
-        self.fronts = parsed.fronts
+        self.fronts, self.errors = parsed.fronts, parsed.errors
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # The constants' shape depends on the expressions: rebuild them before torch copies values.

@@ -1,0 +1,53 @@
+"""Fits as Ray tasks, on an existing cluster or a local instance; workers need only the installed
+package."""
+from typing import Any, Iterator, Optional, Sequence, Tuple
+
+from mbrl_symbolic.checks import ConfigError
+
+from .base import Backend, Job, failure
+
+
+class RayBackend(Backend):
+    """Runs each job as a Ray task.
+
+    Args:
+        n_jobs (int): CPUs of the local instance started when Ray is not running yet (ignored
+            when ``address`` names a cluster).
+        address (str, optional): the cluster to join (``ray.init(address=...)``, e.g. ``auto``);
+            ``None`` starts a local instance, unless one is already running in this process.
+    """
+
+    def __init__(self, n_jobs: int = 2, address: Optional[str] = None):
+        try:
+            import ray  # noqa: F401
+        except ImportError as error:
+            raise ConfigError("dynamics_model.fit_backend=ray needs Ray: pip install 'ray>=2.9' "
+                              "(or pip install 'mbrl-symbolic[ray]').") from error
+        self.n_jobs = int(n_jobs)
+        self.address = address
+        self._remote = {}
+
+    def run(self, jobs: Sequence[Job]) -> Iterator[Tuple[int, Any]]:
+        import ray
+
+        if not ray.is_initialized():
+            kwargs = {"address": self.address} if self.address else {"num_cpus": self.n_jobs}
+            ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        refs = {}
+        for index, (name, fn, args) in enumerate(jobs):
+            remote = self._remote.setdefault(fn, ray.remote(num_cpus=1)(fn))
+            refs[remote.remote(*args)] = (index, name)
+        pending = list(refs)
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1)
+            index, name = refs[finished[0]]
+            try:
+                result = ray.get(finished[0])
+            except Exception as error:  # a task's exception, or a worker that died (Ray says which)
+                for ref in pending:
+                    ray.cancel(ref)
+                raise failure(name, error) from error
+            yield index, result
+
+    def __getstate__(self):
+        return {**self.__dict__, "_remote": {}}  # remote functions belong to one Ray session

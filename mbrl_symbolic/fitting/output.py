@@ -1,0 +1,234 @@
+"""One output's search: standardise, search, fold back into the raw inputs, put in compact canonical
+form, choose among the candidates; and the local refit of an expression's constants on new rows.
+
+Everything here is a plain function of plain data, so a fit backend can run it in any process.
+"""
+import logging
+import math
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+import omegaconf
+import scipy.optimize
+import torch
+
+from mbrl_symbolic.equations import simplified, size, terms, total
+from mbrl_symbolic.evaluation import compile_expression
+from mbrl_symbolic.expression import Expression, ExpressionError
+from mbrl_symbolic.regressors import FrontEntry, build, fitted_expression, select_from_front
+
+log = logging.getLogger(__name__)
+
+Rows = Tuple[np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """How each output of a round is fitted.
+
+    Attributes:
+        regressor: the regressor's Hydra node (see :mod:`mbrl_symbolic.regressors`).
+        selection: how one candidate is chosen (:func:`~mbrl_symbolic.regressors.select_from_front`).
+        pole_margin: candidates with a pole in the data's box widened by this fraction of its
+            width on each side are passed over (:func:`has_pole`); None keeps them.
+        search_rows: the search sees at most this many of the member's rows (and of its held-out
+            rows), drawn without replacement; the chosen expression's constants are then refitted
+            on all of them (:func:`refit_constants`). None: all rows.
+        reuse_tolerance: the previous round's expression is kept, with constants refitted on the
+            new rows, when its held-out error is at most ``1 + reuse_tolerance`` times the one it
+            had (see :func:`reuse`); None searches every output every round.
+    """
+
+    regressor: omegaconf.DictConfig
+    selection: str = "one_se"
+    pole_margin: Optional[float] = None
+    search_rows: Optional[int] = None
+    reuse_tolerance: Optional[float] = None
+
+
+@dataclass
+class OutputFit:
+    """One output's result: the expression over the raw inputs, the candidates it was chosen from
+    (raw inputs, held-out errors in the target's units), its own held-out mean squared error (NaN
+    without held-out rows), whether the time limit stopped the search and whether the previous
+    round's expression was kept."""
+
+    expression: Expression
+    front: List[FrontEntry]
+    error: float
+    time_bound: bool = False
+    reused: bool = False
+
+
+def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,
+               max_time: Optional[int] = None, held_out: Optional[Rows] = None,
+               previous: Optional[Tuple[Expression, float]] = None) -> OutputFit:
+    """Fits target ``t`` (N,) over inputs ``x`` (N, D), both finite, with optional held-out rows
+    ``(x_val (M, D), t_val (M,))``: the previous round's ``(expression, held-out error)`` if
+    :func:`reuse` keeps it, else one search. When the regressor returns candidates (``front_``),
+    each is put in raw inputs and compact canonical form and one is chosen by
+    ``settings.selection`` on the sizes a reader sees, passing over candidates with poles."""
+    if previous is not None and settings.reuse_tolerance is not None and held_out is not None:
+        kept = reuse(previous[0], previous[1], x, t, held_out, settings.reuse_tolerance)
+        if kept is not None:
+            return kept
+    n_inputs = x.shape[1]
+    t_mean, t_std = float(t.mean()), float(t.std())
+    if len(t) < 2 or t_std <= 1e-12 * max(1.0, abs(t_mean)):
+        constant = Expression.constant(t_mean, n_inputs)
+        return OutputFit(constant, [FrontEntry(constant, 1)], _mse(constant, held_out))
+    rng = np.random.default_rng(random_state)
+    x_s, t_s = _subsample(x, t, settings.search_rows, rng)
+    val = None if held_out is None or not len(held_out[1]) else _subsample(*held_out, settings.search_rows, rng)
+    x_mean, x_std = x_s.mean(axis=0), x_s.std(axis=0)
+    x_std = np.where(x_std > 1e-12, x_std, 1.0)
+    overrides: Dict[str, Any] = {"random_state": random_state}
+    own_limit = settings.regressor.get("max_time")
+    if max_time is not None and (own_limit is None or max_time < own_limit):
+        overrides["max_time"] = max_time
+    estimator = build(settings.regressor, **overrides)
+    eval_set = None if val is None else ((val[0] - x_mean) / x_std, (val[1] - t_mean) / t_std)
+    start = time.perf_counter()
+    estimator.fit((x_s - x_mean) / x_std, (t_s - t_mean) / t_std, eval_set=eval_set)
+    bound = "max_time" in overrides and time.perf_counter() - start >= overrides["max_time"]
+    log.debug("fit on %d rows (%d held out): %s", len(x_s), 0 if val is None else len(val[1]),
+              getattr(estimator, "stats_", None))
+    standardise = [
+        Expression((("mul",), ("const", 1.0 / s), ("sub",), ("var", j), ("const", float(mu))), n_inputs)
+        for j, (mu, s) in enumerate(zip(x_mean, x_std))
+    ]
+    check = x_s if val is None else np.concatenate([x_s, val[0]])
+
+    def raw(expr: Expression) -> Expression:
+        return compact(expr.substitute_inputs(standardise).affine(t_std, t_mean), check, t_std)
+
+    front = [FrontEntry(raw(e.expression), 0, e.error * t_std**2, e.se * t_std**2, e.criteria)
+             for e in getattr(estimator, "front_", [])]
+    if front:
+        for entry in front:
+            entry.size = size(entry.expression)
+        front.sort(key=lambda e: (e.size, e.error))
+        candidates = front
+        if settings.pole_margin is not None:
+            low, high = check.min(axis=0), check.max(axis=0)
+            box = (low - settings.pole_margin * (high - low), high + settings.pole_margin * (high - low))
+            candidates = [e for e in front if not has_pole(e.expression, box, random_state)] or front
+        expr = candidates[select_from_front(candidates, settings.selection)].expression
+    else:
+        expr = raw(fitted_expression(estimator))
+        front = [FrontEntry(expr, size(expr))]
+    if len(t_s) < len(t):  # the search saw a sample: its constants come from all rows
+        expr = refit_constants(expr, x, t)
+    return OutputFit(expr, front, _mse(expr, held_out), bound)
+
+
+def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out: Rows, tolerance: float
+          ) -> Optional[OutputFit]:
+    """The previous round's ``expr``, constants refitted on ``x``, ``t``, if its error on the new
+    held-out rows is at most ``(1 + tolerance)`` times ``error`` (its held-out error of last round)
+    plus ``1e-12`` of the target's variance (an exact law's round-off); else None."""
+    if not len(held_out[1]) or not math.isfinite(error):
+        return None
+    refitted = refit_constants(expr, x, t)
+    new_error = _mse(refitted, held_out)
+    if new_error <= (1 + tolerance) * error + 1e-12 * float(np.var(t)):
+        return OutputFit(refitted, [FrontEntry(refitted, size(refitted), new_error)], new_error, reused=True)
+    return None
+
+
+def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expression:
+    """``expr`` with its constants refitted to ``t`` (N,) on ``x`` (N, D) by least squares
+    (Levenberg-Marquardt from the current values, scipy), or ``expr`` itself when that does not
+    lower the squared error or leaves a non-finite prediction."""
+    k = len(expr.constants)
+    if k == 0 or len(t) < 1:
+        return expr
+    program = compile_expression(expr, 0)
+    rows, target = torch.as_tensor(x, dtype=torch.float64), torch.as_tensor(t, dtype=torch.float64)
+
+    def residual(c: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return (program(rows, torch.from_numpy(c)) - target).numpy()
+
+    def jacobian(c: np.ndarray) -> np.ndarray:  # forward mode: one pass per constant, not per row
+        with warnings.catch_warnings():
+            # torch's forward-mode rules script themselves on first use, which torch 2.13 marks deprecated
+            warnings.simplefilter("ignore", DeprecationWarning)
+            return torch.func.jacfwd(lambda v: program(rows, v))(torch.from_numpy(c)).numpy()
+
+    start = np.asarray(expr.constants, dtype=np.float64)
+    before = residual(start)
+    if not np.isfinite(before).all():
+        return expr
+    try:
+        fit = scipy.optimize.least_squares(residual, start, jac=jacobian, method="lm" if len(t) >= k else "trf",
+                                           max_nfev=100 * (k + 1))
+    except (ValueError, np.linalg.LinAlgError):
+        return expr
+    after = residual(fit.x)
+    if not np.isfinite(after).all() or after @ after >= before @ before:
+        return expr
+    return expr.with_constants(fit.x.tolist())
+
+
+def _subsample(x: np.ndarray, t: np.ndarray, limit: Optional[int], rng: np.random.Generator) -> Rows:
+    if limit is None or len(t) <= limit:
+        return x, t
+    index = np.sort(rng.choice(len(t), size=limit, replace=False))
+    return x[index], t[index]
+
+
+def _mse(expr: Expression, rows: Optional[Rows]) -> float:
+    if rows is None or not len(rows[1]):
+        return math.nan
+    return float(np.mean((_values(expr, rows[0]) - rows[1]) ** 2))
+
+
+def has_pole(expr: Expression, box: Tuple[np.ndarray, np.ndarray], seed: int, samples: int = 4096) -> bool:
+    """Whether a divisor of ``expr`` changes sign or comes within 1e-6 of its own scale of zero
+    at ``samples`` uniform points of ``box`` (low (D,), high (D,)): a pole where the planner may
+    sample."""
+    denominators = expr.denominators()
+    if not denominators:
+        return False
+    points = np.random.default_rng(seed).uniform(box[0], box[1], (samples, len(box[0])))
+    for d in denominators:
+        v = _values(d, points)
+        scale = np.nanmax(np.abs(v), initial=0.0)
+        if not np.isfinite(v).all() or (v.min() < 0 < v.max()) or np.abs(v).min() <= 1e-6 * scale:
+            return True
+    return False
+
+
+def compact(expr: Expression, rows: np.ndarray, scale: float) -> Expression:
+    """``expr`` in sympy's canonical form (:func:`~mbrl_symbolic.equations.simplified`) without
+    the terms of its top-level sum that stay below ``1e-6 * scale`` on ``rows`` (N, D), e.g. the
+    intercepts of 1e-10 that a search in float32 leaves in ``x' = x + 0.02 x_dot``; ``scale`` is
+    the target's standard deviation. The canonical form is kept only where it equals ``expr`` on
+    ``rows`` to float64 round-off (sympy's rewrites hold over the complex numbers, so outside an
+    operator's real domain they may differ)."""
+    candidate = simplified(expr)
+    if candidate is not expr and not _same_values(expr, candidate, rows):
+        return expr
+    try:
+        parts = terms(candidate)
+        kept = [p for p in parts if np.nanmax(np.abs(_values(p, rows)), initial=0.0) > 1e-6 * scale]
+        return total(kept, expr.n_inputs) if len(kept) < len(parts) else candidate
+    except ExpressionError:  # a term sympy writes with a function that has no node form
+        return candidate
+
+
+def _values(expr: Expression, rows: np.ndarray) -> np.ndarray:
+    with torch.no_grad():
+        return compile_expression(expr, 0)(torch.as_tensor(rows, dtype=torch.float64),
+                                            torch.tensor(expr.constants, dtype=torch.float64)).numpy()
+
+
+def _same_values(a: Expression, b: Expression, rows: np.ndarray) -> bool:
+    before, after = _values(a, rows), _values(b, rows)
+    finite = np.isfinite(before)
+    return bool(np.array_equal(finite, np.isfinite(after)) and np.allclose(
+        after[finite], before[finite], rtol=1e-9, atol=1e-12 * (1 + np.abs(before[finite]).max(initial=0))))

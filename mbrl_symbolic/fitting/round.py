@@ -1,0 +1,172 @@
+"""One training round as a plain function: each member's rows in, ``[member][output]`` expressions out.
+
+A round runs one fit per (member, output) (:func:`~mbrl_symbolic.fitting.output.fit_output`), with
+the member's out-of-bag rows (rows other members drew and this one did not) as held-out rows for
+early stopping, model selection and the reuse of the previous round's laws. The fits run on a
+backend (:mod:`mbrl_symbolic.backends`) and are seeded from ``(seed, member, output,
+round_index)``; rows with NaN or inf are dropped and counted; an optional time limit bounds the
+whole round; a progress bar shows it on a terminal.
+"""
+import logging
+import math
+import sys
+import time
+from dataclasses import dataclass
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+import tqdm
+
+from mbrl_symbolic.backends import Backend, SerialBackend
+from mbrl_symbolic.backends.base import Job
+from mbrl_symbolic.equations import size
+from mbrl_symbolic.expression import Expression
+from mbrl_symbolic.regressors import FrontEntry
+
+from .output import FitSettings, OutputFit, Rows, fit_output
+
+Previous = Tuple[List[List[Expression]], List[List[float]]]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class RoundResult:
+    """What a training round produced.
+
+    Attributes:
+        members: ``members[m][o]``, the expression of output ``o`` of member ``m``.
+        fronts: ``fronts[m][o]``, the candidates that expression was chosen from, smallest first:
+            each a :class:`FrontEntry` over the raw inputs, held-out errors in the target's units.
+        errors: ``errors[m][o]``, the expression's held-out mean squared error (NaN: unknown).
+        reused: ``reused[m][o]``, whether the previous round's expression was kept.
+        target_low, target_high, target_mean: per output (shape (out,)), over every member's
+            finite rows.
+        rows: finite training rows per member.
+        dropped_rows: rows with NaN or inf, all members together.
+        time_bound_fits: fits that the round's time limit stopped.
+        wall_s: the round's wall-clock seconds.
+    """
+
+    members: List[List[Expression]]
+    fronts: List[List[List[FrontEntry]]]
+    errors: List[List[float]]
+    reused: List[List[bool]]
+    target_low: np.ndarray
+    target_high: np.ndarray
+    target_mean: np.ndarray
+    rows: List[int]
+    dropped_rows: int
+    time_bound_fits: int
+    wall_s: float
+
+
+def canonical_rows(x: np.ndarray, y: np.ndarray) -> Rows:
+    """A member's bootstrap multiset in sorted order, with repetitions of whole epochs divided out,
+    so that the rows a round fits on do not depend on batch size or epoch count."""
+    rows, counts = np.unique(np.concatenate([x, y], axis=1), axis=0, return_counts=True)
+    counts = counts // np.gcd.reduce(counts)
+    rows = np.repeat(rows, counts, axis=0)
+    return rows[:, : x.shape[1]], rows[:, x.shape[1]:]
+
+
+def out_of_bag(data: Sequence[Rows]) -> List[Rows]:
+    """Per member, the rows of the other members' samples that its own sample lacks."""
+    rows = [np.ascontiguousarray(np.concatenate([x, y], axis=1)) for x, y in data]
+    union = np.unique(np.concatenate(rows), axis=0)
+    width = data[0][0].shape[1]
+    out = []
+    for own in rows:
+        seen = {r.tobytes() for r in own}
+        extra = union[[r.tobytes() not in seen for r in union]]
+        out.append((extra[:, :width], extra[:, width:]))
+    return out
+
+
+def fit_seed(seed: int, member: int, output: int, round_index: int) -> int:
+    return int(np.random.SeedSequence([seed, member, output, round_index]).generate_state(1)[0])
+
+
+def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_index: int,
+              time_limit: Optional[float] = None, previous: Optional[Previous] = None,
+              backend: Optional[Backend] = None, names: Optional[Sequence[str]] = None,
+              progress: Optional[bool] = None) -> RoundResult:
+    """Fits every output of every member on that member's rows.
+
+    Args:
+        data: per member, inputs (N_m, D) and targets (N_m, out); rows may hold NaN or inf.
+        settings: how each output is fitted (:class:`~mbrl_symbolic.fitting.output.FitSettings`).
+        seed, round_index: fit (member, output) of round ``round_index`` is seeded from
+            ``(seed, member, output, round_index)``, so the result does not depend on the backend.
+        time_limit: wall-clock seconds for the whole round, or None. With the serial backend each
+            fit's ``max_time`` is what is left of the round shared among the fits left; with a
+            parallel one, the round's share of each fit is fixed up front (``n_jobs`` fits at a
+            time). Whole seconds, never above the regressor's own ``max_time``.
+        previous: the previous round's ``(expressions, held-out errors)``, each ``[member][output]``,
+            for ``settings.reuse_tolerance``.
+        backend: where the fits run (:mod:`mbrl_symbolic.backends`); serial by default.
+        names: output names for the log and the progress bar.
+        progress: a progress bar on the console; None shows it on an interactive terminal only.
+
+    Raises:
+        ValueError: when a member has no finite row.
+        FitError: when a fit fails; nothing of the round is kept.
+    """
+    start = time.perf_counter()
+    backend = backend or SerialBackend()
+    n_members, n_outputs = len(data), data[0][1].shape[1]
+    names = list(names or [f"output {o}" for o in range(n_outputs)])
+    finite_data, dropped = [], 0
+    for m, (x, y) in enumerate(data):
+        finite = np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1)
+        dropped += int((~finite).sum())
+        if not finite.any():
+            raise ValueError(f"member {m} has no finite training transition: every row holds NaN or inf; "
+                             "check the environment's observations and rewards.")
+        finite_data.append((x[finite], y[finite]))
+    held_out = out_of_bag(finite_data)
+    n_fits = n_members * n_outputs
+    share = None if time_limit is None else max(0, math.floor(time_limit * backend.n_jobs / n_fits))
+
+    def job(m: int, o: int) -> Job:
+        (x, y), (x_val, y_val) = finite_data[m], held_out[m]
+        max_time = share
+        if time_limit is not None and isinstance(backend, SerialBackend):
+            max_time = max(0, math.floor((start + time_limit - time.perf_counter()) / (n_fits - m * n_outputs - o)))
+        before = None if previous is None else (previous[0][m][o], previous[1][m][o])
+        return (f"member {m} {names[o]}", fit_output,
+                (x, y[:, o], settings, fit_seed(seed, m, o, round_index), max_time, (x_val, y_val[:, o]), before))
+
+    jobs = [(m, o) for m in range(n_members) for o in range(n_outputs)]
+    with tqdm.tqdm(total=n_fits, desc=f"symbolic fit {round_index + 1}", unit="fit", leave=False,
+                   disable=(not sys.stderr.isatty()) if progress is None else not progress) as bar:
+        if isinstance(backend, SerialBackend):  # built one at a time, so each sees the time left
+            results = []
+            for m, o in jobs:
+                bar.set_postfix_str(f"member {m} {names[o]}")
+                results.extend(backend.map([job(m, o)]))
+                bar.update()
+        else:
+            results = backend.map([job(m, o) for m, o in jobs], done=lambda i: bar.update())
+    fits: List[List[OutputFit]] = [results[m * n_outputs:(m + 1) * n_outputs] for m in range(n_members)]
+    all_y = np.concatenate([y for _, y in finite_data])
+    wall = time.perf_counter() - start
+    time_bound = sum(f.time_bound for row in fits for f in row)
+    if dropped:
+        log.warning("dropped %d training rows with NaN or inf (all members together)", dropped)
+    if time_bound:
+        log.warning("%d of %d fits stopped at their share of the %g s round time limit; their results depend on "
+                    "this machine's speed", time_bound, n_fits, time_limit)
+    sizes = [int(np.median([size(fits[m][o].expression) for m in range(n_members)])) for o in range(n_outputs)]
+    kept = [sum(fits[m][o].reused for m in range(n_members)) for o in range(n_outputs)]
+    log.info("symbolic fit %d: %d members x %d outputs on %s rows (%s out of bag) in %.1f s; nodes per output "
+             "(median over members): %s; kept from the last round (of %d members): %s", round_index + 1, n_members,
+             n_outputs, "/".join(str(len(y)) for _, y in finite_data), "/".join(str(len(y)) for _, y in held_out),
+             wall, dict(zip(names, sizes)), n_members, dict(zip(names, kept)))
+    return RoundResult(members=[[f.expression for f in row] for row in fits],
+                       fronts=[[f.front for f in row] for row in fits],
+                       errors=[[f.error for f in row] for row in fits],
+                       reused=[[f.reused for f in row] for row in fits],
+                       target_low=all_y.min(axis=0), target_high=all_y.max(axis=0), target_mean=all_y.mean(axis=0),
+                       rows=[len(y) for _, y in finite_data], dropped_rows=dropped, time_bound_fits=time_bound,
+                       wall_s=wall)

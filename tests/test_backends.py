@@ -1,0 +1,147 @@
+"""Where a round's fits run (serial, worker processes, Ray), reuse of laws that still hold, search on
+a sample of the rows, and the progress bar; all with real Operon fits."""
+import json
+import os
+
+import numpy as np
+import omegaconf
+import pytest
+import torch
+
+from conftest import TINY_OPERON, toy_transitions
+from mbrl_symbolic import SymbolicEnsemble
+from mbrl_symbolic.backends import FitError, make_backend
+from mbrl_symbolic.evaluation import compile_expression
+from mbrl_symbolic.expression import Expression
+from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round, refit_constants
+from mbrl_symbolic.regressors import SINDyRegressor
+
+SEARCH = dict(TINY_OPERON, objectives=["r2", "length"], chunks=2)
+
+
+def _data(n=80, members=3, seed=0):
+    obs, act, next_obs, reward = toy_transitions(n, seed)
+    x = np.concatenate([obs, act], 1).astype(np.float64)
+    y = np.concatenate([next_obs - obs, reward[:, None]], 1).astype(np.float64)
+    rng = np.random.default_rng(seed)
+    return [canonical_rows(*(a[rng.integers(0, n, n)] for a in (x, y))) for _ in range(members)]
+
+
+def _equations(result):
+    return json.dumps([[e.to_json() for e in row] for row in result.members])
+
+
+@pytest.mark.parametrize("backend, n_jobs", [("processes", 1), ("processes", 2), ("ray", 2)])
+def test_every_backend_gives_the_serial_equations(backend, n_jobs):
+    if backend == "ray":
+        pytest.importorskip("ray", reason="make setup installs Ray for this test")
+    settings = FitSettings(omegaconf.OmegaConf.create(SEARCH))
+    data = _data()
+    serial = fit_round(data, settings, seed=3, round_index=0)
+    parallel = make_backend(backend, n_jobs)
+    try:
+        other = fit_round(data, settings, seed=3, round_index=0, backend=parallel)
+    finally:
+        parallel.close()
+    assert _equations(other) == _equations(serial)
+    assert [[f.size for f in front] for row in other.fronts for front in row] == \
+           [[f.size for f in front] for row in serial.fronts for front in row]
+
+
+class FailingRegressor(SINDyRegressor):
+    """The real SINDy adapter with a bug: every fit fails, or kills its worker process (tests only)."""
+
+    def __init__(self, kill: bool = False, **kwargs):
+        super().__init__(**kwargs)
+        self.kill = kill
+
+    def fit(self, X, y, eval_set=None):
+        if self.kill:
+            os._exit(3)
+        raise ZeroDivisionError("a bug in a regressor")
+
+
+@pytest.mark.parametrize("backend, kill, message", [
+    ("serial", False, r"member 0 s' failed: ZeroDivisionError: a bug in a regressor"),
+    ("processes", False, r"member \d (s'|reward) failed: ZeroDivisionError: a bug in a regressor"),
+    ("processes", True, r"member \d (s'|reward) failed: TerminatedWorkerError"),
+])
+def test_a_failing_fit_is_one_clear_error_and_nothing_is_half_updated(backend, kill, message):
+    regressor = {"_target_": "test_backends.FailingRegressor", "kill": kill}
+    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=regressor, ensemble_size=2,
+                           fit_backend=backend, n_jobs=2, obs_names=["s"], act_names=["a"])
+    before = ens.get_extra_state()
+    rows = _data(60, 2)
+    ens.update(torch.tensor(np.stack([r[0][:40] for r in rows])), target=torch.tensor(np.stack([r[1][:40] for r in rows])))
+    with pytest.raises(FitError, match=message):
+        ens.forward(torch.zeros(3, 2))
+    assert ens.get_extra_state() == before and ens.fit_rounds == 0
+    assert ens._pending  # the rows stay, so the next prediction tries the round again
+
+
+def test_a_law_that_still_holds_is_kept_with_refitted_constants_and_not_searched():
+    counting = {"_target_": "test_symbolic_ensemble.CountingSINDy", "degree": 2, "n_frequencies": 0}
+    from test_symbolic_ensemble import CountingSINDy
+
+    rng = np.random.default_rng(0)
+
+    def rows(n):  # s' - s = 0.5 a, r = s * a: both in SINDy's library, so every member finds them
+        x = rng.uniform(-1, 1, (2, n, 2))
+        return torch.tensor(x), torch.tensor(np.stack([0.5 * x[..., 1], x[..., 0] * x[..., 1]], -1))
+
+    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=counting, ensemble_size=2,
+                           reuse_tolerance=1.0)
+    CountingSINDy.fits = 0
+    x, y = rows(40)
+    ens.update(x, target=y)
+    ens.forward(torch.zeros(1, 2))
+    assert CountingSINDy.fits == 4 and ens.fit_rounds == 1
+    x2, y2 = rows(60)  # new rows from the same law: nothing to search
+    ens.update(torch.cat([x, x2], 1), target=torch.cat([y, y2], 1))
+    ens.forward(torch.zeros(1, 2))
+    assert CountingSINDy.fits == 4 and ens.fit_rounds == 2
+    x3 = torch.tensor(rng.uniform(-1, 1, (2, 60, 2)))  # the reward's law changes: that output is searched again
+    y3 = torch.stack([0.5 * x3[..., 1], x3[..., 0] + 2 * x3[..., 1] ** 2], -1)
+    ens.update(torch.cat([x, x2, x3], 1), target=torch.cat([y, y2, y3], 1))
+    ens.forward(torch.zeros(1, 2))
+    assert CountingSINDy.fits == 4 + 2 and ens.fit_rounds == 3
+
+
+def test_refitting_constants_recovers_the_law_from_a_perturbed_expression():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-2, 2, (500, 2))
+    t = 0.7 * np.sin(1.3 * x[:, 0]) + 0.02 * x[:, 1]
+    e = Expression((("add",), ("mul",), ("const", 0.5), ("sin",), ("mul",), ("const", 1.0), ("var", 0),
+                    ("mul",), ("const", 0.1), ("var", 1)), 2)
+    assert np.allclose(refit_constants(e, x, t).constants, [0.7, 1.3, 0.02], atol=1e-8)
+
+
+class RecordingSINDy(SINDyRegressor):
+    """The real SINDy adapter, recording how many rows each fit saw (tests only)."""
+
+    rows = []
+
+    def fit(self, X, y, eval_set=None):
+        RecordingSINDy.rows.append(len(X))
+        return super().fit(X, y, eval_set)
+
+
+def test_searches_see_a_sample_and_constants_come_from_all_rows():
+    rng = np.random.default_rng(2)
+    x = rng.uniform(-1, 1, (2, 300, 2))
+    y = np.stack([0.25 * x[..., 0] + np.sin(x[..., 1]), x[..., 0] * x[..., 1]], -1)
+    settings = FitSettings(omegaconf.OmegaConf.create({"_target_": "test_backends.RecordingSINDy"}), search_rows=50)
+    RecordingSINDy.rows = []
+    result = fit_round([canonical_rows(x[m], y[m]) for m in range(2)], settings, seed=0, round_index=0)
+    assert RecordingSINDy.rows and max(RecordingSINDy.rows) == 50
+    member = result.members[0][0]  # fitted on 50 rows, constants refitted on all 300: the law, to round-off
+    got = compile_expression(member, 0)(torch.tensor(x[0]), torch.tensor(member.constants, dtype=torch.float64))
+    np.testing.assert_allclose(got.numpy(), y[0, :, 0], atol=1e-9)
+
+
+def test_the_progress_bar_counts_the_fits(capsys):
+    settings = FitSettings(omegaconf.OmegaConf.create({"_target_": "mbrl_symbolic.regressors.SINDyRegressor"}))
+    fit_round(_data(40, 2), settings, seed=0, round_index=0, progress=True)
+    assert "symbolic fit 1" in capsys.readouterr().err
+    fit_round(_data(40, 2), settings, seed=0, round_index=0)  # not a terminal: quiet
+    assert "symbolic fit" not in capsys.readouterr().err
