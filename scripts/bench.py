@@ -160,6 +160,7 @@ def part_train_plan_throughput(args: argparse.Namespace) -> None:
             entry: Dict[str, Any] = {"wall_s": wall, "nmse": nmse(model, test)}
             if model_name == "symbolic":
                 entry["equations_best_elite"] = [f"{e.lhs} = {e.rhs}" for e in model.model.equations(digits=4)]
+                entry["fit_seconds"] = model.model.last_round.fit_seconds
                 entry["nodes_best_elite"] = [size(e) for e in model.model.expressions()[model.model.elite_models[0]]]
             print(f"[train] {model_name} n={n}: {wall:.2f} s, NMSE elites max {entry['nmse']['elites_max']}", flush=True)
             if "train" in args.parts and model_name != "zero":

@@ -35,13 +35,14 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--n", type=int, default=200, help="random training transitions")
     parser.add_argument("--n-test", type=int, default=2000)
     parser.add_argument("--box-points", type=int, default=20_000)
+    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every run")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/poles"))
     return parser.parse_args()
 
 
 def measure(args, env_name: str, variant: str, seed: int) -> dict:
     cfg = _common.compose([f"overrides={env_name}", "dynamics_model=symbolic", "device=cpu", f"seed={seed}",
-                           *VARIANTS[variant]])
+                           *VARIANTS[variant], *args.overrides])
     env, _, _, buffer = _common.random_data(cfg, args.n, seed)
     test = _common.random_data(cfg, args.n_test, seed + 1000)[3].get_all()
     model = _common.build_model(cfg, env)

@@ -78,3 +78,7 @@ def random_trees(draw, depth=4, n_inputs=3):
     children = [draw(random_trees(depth=depth - 1, n_inputs=n_inputs)) for _ in range(ARITY[op])]
     return [(op,)] + [n for c in children for n in c]
 
+
+# A stock PETS run on the toy MDP in seconds: few random steps, a tiny planner and tiny searches.
+FAST_TOY_ARGS = ["algorithm.initial_exploration_steps=30", "overrides.num_steps=20", "overrides.cem_population_size=60",
+                 "overrides.cem_num_iters=3", "overrides.num_epochs_train_model=3", *TINY_OPERON_OVERRIDES]

@@ -102,6 +102,33 @@ def test_toy_reward_budget_prints_and_writes_each_budget(tmp_path):
     assert all(float(r["nmse_train"]) >= 0 and r["reward_eq"] for r in table)
 
 
+def test_model_selection_applies_every_rule_to_the_same_fronts(tmp_path):
+    run_script("model_selection.py", ["--sizes", "30", "--seeds", "0", "--noise", "0", "0.01", "--n-test", "200",
+                                      "--out", str(tmp_path), "--overrides", *TINY], tmp_path)
+    table = rows(tmp_path / "model_selection.csv")
+    assert {r["rule"] for r in table} == {"one_se", "best", "bic", "mdl"} and {r["noise"] for r in table} == {"0.0", "0.01"}
+    assert len(table) == 2 * 7 * 4 * 4  # noise levels x members x outputs x rules
+    assert all(float(r["heldout_nmse"]) >= 0 and int(r["nodes"]) >= 1 for r in table)
+
+
+def test_poles_compares_the_operator_sets(tmp_path):
+    run_script("poles.py", ["--envs", "pets_cartpole", "--variants", "aq", "div+rejection", "--seeds", "0", "--n", "40",
+                            "--n-test", "100", "--box-points", "500", "--out", str(tmp_path), "--overrides", *TINY],
+               tmp_path)
+    table = rows(tmp_path / "poles.csv")
+    assert [r["variant"] for r in table] == ["aq", "div+rejection"]
+    assert all(0 <= float(r["guarded_share"]) <= 1 and float(r["max_over_range"]) > 0 for r in table)
+
+
+def test_open_loop_scores_both_fits(tmp_path):
+    run_script("open_loop.py", ["--envs", "pets_cartpole", "--seeds", "0", "--n", "40", "--steps", "3", "--n-test", "200",
+                                "--out", str(tmp_path), "--overrides", *TINY,
+                                "++overrides.symbolic_multistep_iterations=5"], tmp_path)
+    table = rows(tmp_path / "open_loop.csv")
+    assert [int(r["multistep_horizon"]) for r in table] == [1, 3]
+    assert all(int(r["windows"]) > 0 and float(r["open_loop_nmse"]) >= 0 for r in table)
+
+
 def test_joblib_sweep_then_aggregate(tmp_path):
     # The console entry point as a user runs it; -m must come before the overrides.
     out = subprocess.run(

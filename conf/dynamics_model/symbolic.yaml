@@ -45,6 +45,16 @@ dynamics_model:
   fit_backend: ${oc.select:overrides.symbolic_fit_backend,serial}
   n_jobs: ${oc.select:overrides.symbolic_n_jobs,2}
   ray_address: ${oc.select:overrides.symbolic_ray_address,null}
+  # What you know: output name -> next-value equation over the variable names, e.g.
+  # "+overrides.known_equations={x: 'x + 0.02*x_dot'}"; such outputs are not searched (refit: their
+  # constants are fitted). seed_equations: output name -> equations that join the candidates.
+  known_equations: ${oc.select:overrides.known_equations,null}
+  known_equations_mode: ${oc.select:overrides.known_equations_mode,fixed}
+  seed_equations: ${oc.select:overrides.seed_equations,null}
+  # >1: after the search, fine-tune each member's constants on open-loop rollouts of this many
+  # steps (as the planner uses the model); 1 fits one-step errors only.
+  multistep_horizon: ${oc.select:overrides.symbolic_multistep_horizon,1}
+  multistep_iterations: ${oc.select:overrides.symbolic_multistep_iterations,50}
   # What MBRL-lib's wrapper does to the inputs: the model refuses normalised inputs (it standardises
   # itself) and names processed observations u_0, u_1, ... in its equations.
   # The planner's no-grad CPU calls as one compiled C function per round (compiled), or traced

@@ -1,4 +1,5 @@
-"""Training rounds: one output's search (:mod:`.output`) and a whole round (:mod:`.round`)."""
+"""Training rounds: one output's search (:mod:`.output`), a whole round (:mod:`.round`) and the
+multi-step fine-tuning of constants (:mod:`.multistep`)."""
 from .output import FitSettings, OutputFit, compact, fit_output, has_pole, refit_constants, reuse
 from .round import RoundResult, canonical_rows, fit_round, out_of_bag
 

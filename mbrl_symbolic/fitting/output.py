@@ -40,6 +40,16 @@ class FitSettings:
         reuse_tolerance: the previous round's expression is kept, with constants refitted on the
             new rows, when its held-out error is at most ``1 + reuse_tolerance`` times the one it
             had (see :func:`reuse`); None searches every output every round.
+        known: per output, an expression the user gave (used instead of a search), or None.
+        refit_known: whether a known expression's constants are refitted on each member's rows.
+        seeds: per output, expressions the user suggests: their refitted forms join the
+            search's candidates before one is chosen.
+        multistep_horizon: with more than 1, each member's constants are then fine-tuned on
+            open-loop rollouts of this many steps (:mod:`mbrl_symbolic.fitting.multistep`).
+        multistep_iterations, multistep_windows: that fine-tuning's L-BFGS iterations and the
+            most rollout windows it uses, which bound its cost.
+        delta: per observation output, whether it is a change of the observation (rollouts
+            need it).
     """
 
     regressor: omegaconf.DictConfig
@@ -47,39 +57,56 @@ class FitSettings:
     pole_margin: Optional[float] = None
     search_rows: Optional[int] = None
     reuse_tolerance: Optional[float] = None
+    known: Tuple[Optional[Expression], ...] = ()
+    refit_known: bool = False
+    seeds: Tuple[Tuple[Expression, ...], ...] = ()
+    multistep_horizon: int = 1
+    multistep_iterations: int = 50
+    multistep_windows: int = 256
+    delta: Tuple[bool, ...] = ()
 
 
 @dataclass
 class OutputFit:
     """One output's result: the expression over the raw inputs, the candidates it was chosen from
     (raw inputs, held-out errors in the target's units), its own held-out mean squared error (NaN
-    without held-out rows), whether the time limit stopped the search and whether the previous
-    round's expression was kept."""
+    without held-out rows), whether the time limit stopped the search, whether the previous
+    round's expression was kept, and the fit's wall-clock seconds."""
 
     expression: Expression
     front: List[FrontEntry]
     error: float
     time_bound: bool = False
     reused: bool = False
+    seconds: float = 0.0
 
 
 def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,
                max_time: Optional[int] = None, held_out: Optional[Rows] = None,
-               previous: Optional[Tuple[Expression, float]] = None) -> OutputFit:
-    """Fits target ``t`` (N,) over inputs ``x`` (N, D), both finite, with optional held-out rows
-    ``(x_val (M, D), t_val (M,))``: the previous round's ``(expression, held-out error)`` if
-    :func:`reuse` keeps it, else one search. When the regressor returns candidates (``front_``),
-    each is put in raw inputs and compact canonical form and one is chosen by
-    ``settings.selection`` on the sizes a reader sees, passing over candidates with poles."""
+               previous: Optional[Tuple[Expression, float]] = None, output: int = 0) -> OutputFit:
+    """Fits output ``output``'s target ``t`` (N,) over inputs ``x`` (N, D), both finite, with
+    optional held-out rows ``(x_val (M, D), t_val (M,))``: the user's known expression if there is
+    one (constants refitted if ``settings.refit_known``), else the previous round's ``(expression,
+    held-out error)`` if :func:`reuse` keeps it, else one search. When the regressor returns
+    candidates (``front_``), each is put in raw inputs and compact canonical form, the user's seed
+    expressions for this output join them, and one is chosen by ``settings.selection`` on the
+    sizes a reader sees, passing over candidates with poles."""
+    begin = time.perf_counter()
+    known = settings.known[output] if output < len(settings.known) else None
+    if known is not None:
+        expr = refit_constants(known, x, t) if settings.refit_known else known
+        return OutputFit(expr, [FrontEntry(expr, size(expr), mse(expr, held_out))], mse(expr, held_out),
+                         seconds=time.perf_counter() - begin)
     if previous is not None and settings.reuse_tolerance is not None and held_out is not None:
         kept = reuse(previous[0], previous[1], x, t, held_out, settings.reuse_tolerance)
         if kept is not None:
+            kept.seconds = time.perf_counter() - begin
             return kept
     n_inputs = x.shape[1]
     t_mean, t_std = float(t.mean()), float(t.std())
     if len(t) < 2 or t_std <= 1e-12 * max(1.0, abs(t_mean)):
         constant = Expression.constant(t_mean, n_inputs)
-        return OutputFit(constant, [FrontEntry(constant, 1)], _mse(constant, held_out))
+        return OutputFit(constant, [FrontEntry(constant, 1)], mse(constant, held_out), seconds=time.perf_counter() - begin)
     rng = np.random.default_rng(random_state)
     x_s, t_s = _subsample(x, t, settings.search_rows, rng)
     val = None if held_out is None or not len(held_out[1]) else _subsample(*held_out, settings.search_rows, rng)
@@ -107,6 +134,10 @@ def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state
 
     front = [FrontEntry(raw(e.expression), 0, e.error * t_std**2, e.se * t_std**2, e.criteria)
              for e in getattr(estimator, "front_", [])]
+    for seed_expression in settings.seeds[output] if output < len(settings.seeds) else ():
+        candidate = refit_constants(seed_expression, x_s, t_s)
+        errors = (_values(candidate, val[0]) - val[1]) ** 2 if val is not None else None
+        front.append(FrontEntry.scored(candidate, 0, errors) if errors is not None else FrontEntry(candidate, 0))
     if front:
         for entry in front:
             entry.size = size(entry.expression)
@@ -122,7 +153,7 @@ def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state
         front = [FrontEntry(expr, size(expr))]
     if len(t_s) < len(t):  # the search saw a sample: its constants come from all rows
         expr = refit_constants(expr, x, t)
-    return OutputFit(expr, front, _mse(expr, held_out), bound)
+    return OutputFit(expr, front, mse(expr, held_out), bound, seconds=time.perf_counter() - begin)
 
 
 def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out: Rows, tolerance: float
@@ -133,7 +164,7 @@ def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out
     if not len(held_out[1]) or not math.isfinite(error):
         return None
     refitted = refit_constants(expr, x, t)
-    new_error = _mse(refitted, held_out)
+    new_error = mse(refitted, held_out)
     if new_error <= (1 + tolerance) * error + 1e-12 * float(np.var(t)):
         return OutputFit(refitted, [FrontEntry(refitted, size(refitted), new_error)], new_error, reused=True)
     return None
@@ -181,7 +212,7 @@ def _subsample(x: np.ndarray, t: np.ndarray, limit: Optional[int], rng: np.rando
     return x[index], t[index]
 
 
-def _mse(expr: Expression, rows: Optional[Rows]) -> float:
+def mse(expr: Expression, rows: Optional[Rows]) -> float:
     if rows is None or not len(rows[1]):
         return math.nan
     return float(np.mean((_values(expr, rows[0]) - rows[1]) ** 2))

@@ -23,7 +23,8 @@ from mbrl_symbolic.equations import size
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.regressors import FrontEntry
 
-from .output import FitSettings, OutputFit, Rows, fit_output
+from . import multistep
+from .output import FitSettings, OutputFit, Rows, fit_output, mse
 
 Previous = Tuple[List[List[Expression]], List[List[float]]]
 
@@ -40,6 +41,7 @@ class RoundResult:
             each a :class:`FrontEntry` over the raw inputs, held-out errors in the target's units.
         errors: ``errors[m][o]``, the expression's held-out mean squared error (NaN: unknown).
         reused: ``reused[m][o]``, whether the previous round's expression was kept.
+        fit_seconds: ``fit_seconds[m][o]``, each fit's wall-clock seconds.
         target_low, target_high, target_mean: per output (shape (out,)), over every member's
             finite rows.
         rows: finite training rows per member.
@@ -52,6 +54,7 @@ class RoundResult:
     fronts: List[List[List[FrontEntry]]]
     errors: List[List[float]]
     reused: List[List[bool]]
+    fit_seconds: List[List[float]]
     target_low: np.ndarray
     target_high: np.ndarray
     target_mean: np.ndarray
@@ -135,7 +138,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
             max_time = max(0, math.floor((start + time_limit - time.perf_counter()) / (n_fits - m * n_outputs - o)))
         before = None if previous is None else (previous[0][m][o], previous[1][m][o])
         return (f"member {m} {names[o]}", fit_output,
-                (x, y[:, o], settings, fit_seed(seed, m, o, round_index), max_time, (x_val, y_val[:, o]), before))
+                (x, y[:, o], settings, fit_seed(seed, m, o, round_index), max_time, (x_val, y_val[:, o]), before, o))
 
     jobs = [(m, o) for m in range(n_members) for o in range(n_outputs)]
     with tqdm.tqdm(total=n_fits, desc=f"symbolic fit {round_index + 1}", unit="fit", leave=False,
@@ -150,6 +153,19 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
             results = backend.map([job(m, o) for m, o in jobs], done=lambda i: bar.update())
     fits: List[List[OutputFit]] = [results[m * n_outputs:(m + 1) * n_outputs] for m in range(n_members)]
     all_y = np.concatenate([y for _, y in finite_data])
+    if settings.multistep_horizon > 1:
+        start_tuning = time.perf_counter()
+        union = np.unique(np.concatenate([np.concatenate(d, axis=1) for d in finite_data]), axis=0)
+        width = finite_data[0][0].shape[1]
+        data = multistep.windows(union[:, :width], union[:, width:], settings.delta, settings.multistep_horizon,
+                                 settings.multistep_windows)
+        for m, row in enumerate(fits):
+            tuned = multistep.fine_tune([f.expression for f in row], data, settings.delta, settings.multistep_iterations)
+            for o, (fit, expr) in enumerate(zip(row, tuned)):
+                if expr is not fit.expression:
+                    fit.expression, fit.error = expr, mse(expr, (held_out[m][0], held_out[m][1][:, o]))
+        log.info("multi-step constants: %d windows of %d steps, %.1f s", len(data[0]), settings.multistep_horizon,
+                 time.perf_counter() - start_tuning)
     wall = time.perf_counter() - start
     time_bound = sum(f.time_bound for row in fits for f in row)
     if dropped:
@@ -167,6 +183,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                        fronts=[[f.front for f in row] for row in fits],
                        errors=[[f.error for f in row] for row in fits],
                        reused=[[f.reused for f in row] for row in fits],
+                       fit_seconds=[[f.seconds for f in row] for row in fits],
                        target_low=all_y.min(axis=0), target_high=all_y.max(axis=0), target_mean=all_y.mean(axis=0),
                        rows=[len(y) for _, y in finite_data], dropped_rows=dropped, time_bound_fits=time_bound,
                        wall_s=wall)

@@ -3,7 +3,7 @@ import hashlib
 import logging
 import math
 import pathlib
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import sympy
@@ -18,6 +18,7 @@ from mbrl_symbolic.evaluation import EVALUATORS, Evaluator, OutputGuard
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.backends import BACKENDS, Backend, make_backend
 from mbrl_symbolic.fitting import FitSettings, RoundResult, canonical_rows, fit_round
+from mbrl_symbolic.parsing import ParseError, parse
 from mbrl_symbolic.persistence import ModelFileError, ModelState
 from mbrl_symbolic.regressors import SELECTION_RULES, FrontEntry, RegressorCfg, check_regressor
 
@@ -88,6 +89,19 @@ class SymbolicEnsemble(Ensemble):
             of ``n_jobs`` CPUs); every backend gives the same equations for the same seed.
         n_jobs (int): fits at a time for ``processes`` and a local Ray instance.
         ray_address (str, optional): the Ray cluster to join (``ray.init(address=...)``).
+        known_equations (mapping, optional): what the user knows: an output's name as
+            :meth:`equations` prints it, without the prime (``x``; ``reward``), to its next-value
+            equation over the input names, e.g. ``{"x": "x + 0.02*x_dot"}``. Such an output is not
+            searched. Read by :func:`mbrl_symbolic.parsing.parse` (a whitelist; nothing is
+            evaluated); a bad or hostile string is a configuration error.
+        known_equations_mode (str): ``fixed`` uses the known equations as written; ``refit``
+            uses them as structures whose constants are fitted on each member's rows.
+        seed_equations (mapping, optional): output name to a list of equations that join the
+            search's candidates (constants refitted) before the selection.
+        multistep_horizon (int): with more than 1, each member's constants are fine-tuned after
+            the search on open-loop rollouts of this many steps along the training trajectories
+            (:mod:`mbrl_symbolic.fitting.multistep`); 1 (the default) fits one-step errors only.
+        multistep_iterations (int): L-BFGS iterations of that fine-tuning, which bound its cost.
         normalized_inputs (bool): whether MBRL-lib's wrapper normalises the inputs
             (``algorithm.normalize``). Must be false: the model standardises its inputs itself and
             writes its equations in the environment's raw variables.
@@ -125,6 +139,11 @@ class SymbolicEnsemble(Ensemble):
         fit_backend: str = "serial",
         n_jobs: int = 1,
         ray_address: Optional[str] = None,
+        known_equations: Optional[Mapping[str, str]] = None,
+        known_equations_mode: str = "fixed",
+        seed_equations: Optional[Mapping[str, Sequence[str]]] = None,
+        multistep_horizon: int = 1,
+        multistep_iterations: int = 50,
         normalized_inputs: bool = False,
         obs_process_fn: Optional[str] = None,
         env: Optional[str] = None,
@@ -179,15 +198,26 @@ class SymbolicEnsemble(Ensemble):
                         fit_time_limit, self.regressor_cfg._target_)
             fit_time_limit = None
         self.fit_time_limit = fit_time_limit
+        self.variables = equations.model_variables(in_size, obs_size, obs_names, act_names, obs_process_fn,
+                                                   target_is_delta, no_delta_list, learned_rewards, env)
+        self.obs_names, self.act_names = self.variables.observations, self.variables.actions
+        if known_equations_mode not in ("fixed", "refit"):
+            raise ConfigError(f"dynamics_model.known_equations_mode={known_equations_mode!r}; use fixed or refit.")
+        known = self._parse_equations("known_equations", {k: [v] for k, v in (known_equations or {}).items()})
+        seeds = self._parse_equations("seed_equations", seed_equations or {})
         self.settings = FitSettings(self.regressor_cfg, model_selection, None if pole_margin is None else float(pole_margin),
-                                    search_rows, None if reuse_tolerance is None else float(reuse_tolerance))
+                                    search_rows, None if reuse_tolerance is None else float(reuse_tolerance),
+                                    known=tuple(k[0] if k else None for k in known),
+                                    refit_known=known_equations_mode == "refit", seeds=tuple(map(tuple, seeds)),
+                                    multistep_horizon=check_int("dynamics_model.multistep_horizon", multistep_horizon, 1),
+                                    multistep_iterations=check_int("dynamics_model.multistep_iterations",
+                                                                   multistep_iterations, 1),
+                                    delta=tuple(self.variables.target_is_delta and o not in self.variables.no_delta_list
+                                                for o in range(obs_size)))
         self.evaluator_cls = EVALUATORS[evaluator]
         self.fit_backend, self.n_jobs, self.ray_address = fit_backend, n_jobs, ray_address
         self._backend: Optional[Backend] = None
         self.seed = 0 if seed is None else int(seed)
-        self.variables = equations.model_variables(in_size, obs_size, obs_names, act_names, obs_process_fn,
-                                                   target_is_delta, no_delta_list, learned_rewards, env)
-        self.obs_names, self.act_names = self.variables.observations, self.variables.actions
 
         self.constants = nn.Parameter(torch.zeros(0, dtype=torch.float64, device=self.device))
         self.guard = OutputGuard(out_size, output_clip_margin)
@@ -197,6 +227,7 @@ class SymbolicEnsemble(Ensemble):
         self._fingerprint = ""
         self.fronts: List[List[List[FrontEntry]]] = []
         self.errors: List[List[float]] = []
+        self.last_round: Optional[RoundResult] = None  # the last round of this process, for reports
         self._pending: List[Tuple[np.ndarray, np.ndarray]] = []
         self._version = 0
         # (expressions version, per-member sum of squared errors, number of scores) of the
@@ -204,6 +235,32 @@ class SymbolicEnsemble(Ensemble):
         self._scores: Optional[Tuple[int, torch.Tensor, int]] = None
         self._evaluator: Optional[Evaluator] = None
         self._set_expressions([[Expression.constant(0.0, in_size)] * out_size for _ in range(ensemble_size)])
+
+    def _parse_equations(self, key: str, given: Mapping[str, Sequence[str]]) -> List[List[Expression]]:
+        """Per output, the expressions of ``given`` (output name -> next-value equations), in the
+        model's target form (a change of the observation for delta outputs)."""
+        outputs = [*self.variables.observations, *(["reward"] if self.variables.learned_rewards else [])]
+        unknown = sorted(set(given) - set(outputs))
+        if unknown:
+            raise ConfigError(f"dynamics_model.{key}: unknown output(s) {', '.join(unknown)}; the outputs are "
+                              f"{', '.join(outputs)}.")
+        parsed: List[List[Expression]] = [[] for _ in outputs]
+        for name, texts in given.items():
+            o = outputs.index(name)
+            for text in ([texts] if isinstance(texts, str) else texts):
+                try:
+                    expr = parse(str(text), self.variables.inputs)
+                except ParseError as e:
+                    raise ConfigError(f"dynamics_model.{key}.{name}: {e}") from None
+                if o < len(self.variables.observations) and self.variables.target_is_delta \
+                        and o not in self.variables.no_delta_list:
+                    if name not in self.variables.inputs:
+                        raise ConfigError(f"dynamics_model.{key}.{name}: the model predicts the change of {name}, "
+                                          f"which is not among its inputs ({', '.join(self.variables.inputs)}).")
+                    current = Expression((("var", self.variables.inputs.index(name)),), self.in_size)
+                    expr = Expression((("sub",), *expr.nodes, *current.nodes), self.in_size)
+                parsed[o].append(expr)
+        return parsed
 
     # ------------------------------------------------------------------ expressions
     def _set_expressions(self, members: List[List[Expression]]):
@@ -287,6 +344,7 @@ class SymbolicEnsemble(Ensemble):
     def _use_round(self, result: RoundResult):
         self._set_expressions(result.members)
         self.fronts, self.errors = result.fronts, result.errors
+        self.last_round = result
         self.guard.set_band(result.target_low, result.target_high, result.target_mean)
         self.fit_rounds += 1
         self.dropped_rows += result.dropped_rows

@@ -31,10 +31,10 @@ class OperonRegressor:
     The search runs in ``chunks`` warm-started pieces. After each piece the expressions of Operon's
     current Pareto front (with ``objectives: [r2, length]``; a single best model otherwise) are
     scored on the held-out rows passed as ``eval_set``. The search stops when ``patience`` pieces
-    in a row improved the front's lowest held-out error by less than 1 %, when that error is zero
-    to round-off, or when the budget is spent. If the held-out R2 is still below ``retry_r2``
-    then, the search goes on, up to ``retry_factor`` times the budget, as long as it improves.
-    ``max_time`` bounds the whole fit.
+    in a row improved the front's lowest held-out error by less than 1 % while its held-out R2 is
+    at least ``retry_r2``, when that error is zero to round-off, or when the budget is spent. A
+    fit whose held-out R2 is below ``retry_r2`` is not stopped early: it searches on, up to
+    ``retry_factor`` times the budget. ``max_time`` bounds the whole fit.
 
     After :meth:`fit`: ``front_`` (every front expression over the columns of ``X`` with its
     held-out squared errors and Operon's BIC and MDL, smallest first), ``expression_`` (the one
@@ -48,8 +48,8 @@ class OperonRegressor:
             beyond the rows), at most ``max_evaluations``. ``None``: ``max_evaluations``.
         max_evaluations (int): the most evaluations of one fit (before a retry).
         chunks (int): pieces the budget is searched in.
-        patience (int): pieces without held-out improvement before the search stops.
-        retry_r2 (float): held-out R2 below which the search is extended.
+        patience (int): pieces without held-out improvement before a good fit stops.
+        retry_r2 (float): held-out R2 below which a fit is not stopped early and may be extended.
         retry_factor (float): the most the budget is extended by, as a factor.
         max_time (int, optional): seconds for the whole fit.
         random_state (int, optional): seeds the search.
@@ -137,9 +137,10 @@ class OperonRegressor:
             error = choice.error / max(float(np.var(eval_set[1])), 1e-300)
             stale = 0 if error < best_error * 0.99 else stale + 1
             best_error = min(best_error, error)
-            if best_error <= 1e-14 or stale >= self.patience:
+            poor = 1 - best_error < self.retry_r2
+            if best_error <= 1e-14 or (stale >= self.patience and not poor):
                 break
-            if spent >= limit == budget and 1 - best_error < self.retry_r2:
+            if poor and spent >= limit == budget:  # a poor fit searches on, up to retry_factor x the budget
                 limit = int(budget * self.retry_factor)
         self._search = search
         self.expression_ = choice.expression
