@@ -291,11 +291,24 @@ def model_variables(in_size: int, obs_size: int, obs_names: Optional[Sequence[st
                      bool(learned_rewards))
 
 
+def noise_term(logvar: Expression, variables: Variables, digits: int = 4) -> str:
+    """A noise model as the reader writes it: ``N(0, 0.01^2)`` for a constant log-variance,
+    ``N(0, exp(...))`` for one that depends on the inputs."""
+    if len(logvar.nodes) == 1 and logvar.nodes[0][0] == "const":
+        return f"N(0, {math.exp(0.5 * float(logvar.nodes[0][1])):.{digits}g}^2)"
+    symbols = [sympy.Symbol(name, real=True) for name in variables.inputs]
+    form = to_sympy(logvar, symbols)
+    form = form.xreplace({f: sympy.Float(f, digits) for f in form.atoms(sympy.Float)}) if digits else form
+    return f"N(0, exp({form}))"
+
+
 def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], variables: Variables,
-           fit_rounds: int, digits: int = 4, fronts: Sequence[Sequence[Sequence[Any]]] = ()) -> Dict[str, Any]:
-    """Every member's equations as text and LaTeX, with the elites marked, and each output's
+           fit_rounds: int, digits: int = 4, fronts: Sequence[Sequence[Sequence[Any]]] = (),
+           logvars: Sequence[Sequence[Expression]] = ()) -> Dict[str, Any]:
+    """Every member's equations as text and LaTeX, with the elites marked, each output's
     candidates (``fronts[m][o]``: entries with ``size``, ``error``, ``expression``) as size,
-    held-out mean squared error and equation (``equations.json``)."""
+    held-out mean squared error and equation, and the noise models of a probabilistic ensemble
+    (``equations.json``)."""
     entries = []
     for m, outputs in enumerate(members):
         eqs = variables.equations(outputs, digits)
@@ -305,6 +318,8 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
             "equations": {str(e.lhs): str(e.rhs) for e in eqs},
             "latex": {sympy.latex(e.lhs): sympy.latex(e.rhs) for e in eqs},
         })
+        if logvars:
+            entries[-1]["noise"] = {str(eq.lhs): noise_term(lv, variables, digits) for eq, lv in zip(eqs, logvars[m])}
         if fronts:
             entries[-1]["fronts"] = {
                 str(eq.lhs): [{"size": c.size, "error": c.error if math.isfinite(c.error) else None,
@@ -321,5 +336,6 @@ def markdown(report: Dict[str, Any]) -> str:
         if entry["elite"]:
             lines += [f"## Member {entry['member']} (elite)", ""]
             lines += [f"$$ {lhs} = {rhs} $$" for lhs, rhs in entry["latex"].items()]
+            lines += [f"- noise of {lhs}: `{term}`" for lhs, term in entry.get("noise", {}).items()]
             lines.append("")
     return "\n".join(lines)

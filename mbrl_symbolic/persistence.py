@@ -38,6 +38,8 @@ class ModelState:
             before the first round and for files of version 1).
         errors: ``errors[m][o]``, the held-out mean squared error of ``members[m][o]`` (NaN:
             unknown; empty before the first round and for files of version 1).
+        logvars: ``logvars[m][o]``, the log-variance expression of a probabilistic ensemble's
+            noise model (empty for a deterministic one).
     """
 
     members: List[List[Expression]]
@@ -49,6 +51,7 @@ class ModelState:
     fingerprint: str
     fronts: List[List[List[FrontEntry]]] = field(default_factory=list)
     errors: List[List[float]] = field(default_factory=list)
+    logvars: List[List[Expression]] = field(default_factory=list)
 
 
 def _number(value: float) -> Any:
@@ -73,6 +76,7 @@ def to_document(state: ModelState, in_size: int, out_size: int) -> Dict[str, Any
                       "criteria": {k: _number(v) for k, v in e.criteria.items()}, "expression": e.expression.to_json()}
                      for e in front] for front in row] for row in state.fronts],
         "errors": [[_number(e) for e in row] for row in state.errors],
+        "logvars": [[e.to_json() for e in row] for row in state.logvars],
     }
 
 
@@ -116,7 +120,12 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
                 e is not None and (type(e) not in (int, float) or not math.isfinite(e)) for e in row)
             for row in errors))):
         raise ModelFileError(f"errors must be empty or {ensemble_size} lists of {out_size} numbers or nulls")
+    logvars = doc.get("logvars", []) if doc["version"] >= 2 else []
+    if not isinstance(logvars, list) or (logvars and (len(logvars) != ensemble_size or any(
+            not isinstance(row, list) or len(row) != out_size for row in logvars))):
+        raise ModelFileError(f"logvars must be empty or {ensemble_size} lists of {out_size} expressions")
     try:
+        parsed_logvars = [[Expression.from_json(e, in_size) for e in row] for row in logvars]
         parsed = [[Expression.from_json(e, in_size) for e in row] for row in members]
         parsed_fronts = [[[_entry(e, in_size) for e in front] for front in row] for row in fronts]
     except ExpressionError as e:
@@ -125,7 +134,8 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
                       output_high=[float(v) for v in doc["output_high"]],
                       output_fallback=[float(v) for v in doc["output_fallback"]], fit_rounds=doc["fit_rounds"],
                       fingerprint=doc["fingerprint"], fronts=parsed_fronts,
-                      errors=[[math.nan if e is None else float(e) for e in row] for row in errors])
+                      errors=[[math.nan if e is None else float(e) for e in row] for row in errors],
+                      logvars=parsed_logvars)
 
 
 def _entry(doc: Any, in_size: int) -> FrontEntry:

@@ -129,6 +129,16 @@ def test_open_loop_scores_both_fits(tmp_path):
     assert all(int(r["windows"]) > 0 and float(r["open_loop_nmse"]) >= 0 for r in table)
 
 
+def test_noise_scores_calibration_and_runs_pets(tmp_path):
+    run_script("noise.py", ["--parts", "nll", "pets", "--sigmas", "0.01", "--sizes", "40", "--seeds", "0",
+                            "--n-test", "200", "--pets-random", "10", "--pets-steps", "6", "--out", str(tmp_path), "--overrides", *TINY,
+                            "overrides.trial_length=6", *TINY_CEM], tmp_path)
+    table = rows(tmp_path / "noise.csv")
+    assert [r["model"] for r in table] == ["symbolic_gaussian", "gaussian_mlp_ensemble"]
+    assert all(np.isfinite(float(r["nll"])) and 0 <= float(r["coverage_68"]) <= 1 for r in table)
+    assert (tmp_path / "noise_pets_summary.md").read_text().count("| symbolic") == 2
+
+
 def test_joblib_sweep_then_aggregate(tmp_path):
     # The console entry point as a user runs it; -m must come before the overrides.
     out = subprocess.run(

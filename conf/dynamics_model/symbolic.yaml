@@ -63,6 +63,10 @@ dynamics_model:
   normalized_inputs: ${algorithm.normalize}
   obs_process_fn: ${oc.select:overrides.obs_process_fn,null}
 
+  # Deterministic members (dynamics_model=symbolic_gaussian adds a noise model per output).
+  noise_model: null
+  deterministic: true
+
 # The ensemble standardises inputs itself and folds that back into its equations, which are
 # therefore in the environment's raw variables; the wrapper must not normalise a second time.
 algorithm:

@@ -8,6 +8,7 @@ import omegaconf
 
 from mbrl_symbolic.checks import ConfigError
 
+from .noise import ProcessNoise
 from .toy_1d import Toy1DEnv, toy_1d_reward
 
 TOY_1D_ID = "mbrl_symbolic/Toy1D-v0"
@@ -27,8 +28,19 @@ def make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Cal
     The mbrl 0.2.0 wheel on PyPI leaves out ``mbrl/env/assets/`` (the MuJoCo models of
     ``pets_halfcheetah``, ``pets_pusher`` and ``pets_reacher``); asking for one of those envs then
     fails deep inside gymnasium. Upstream's ``mbpo_halfcheetah`` names a mujoco-py env (``-v2``).
-    Both raise a ``ConfigError`` that names the problem and the fix.
+    Both raise a ``ConfigError`` that names the problem and the fix. With
+    ``overrides.process_noise`` (one standard deviation, or one per observation dimension) the env
+    is wrapped in :class:`ProcessNoise`.
     """
+    env, term_fn, reward_fn = _make_env(cfg)
+    sigma = omegaconf.OmegaConf.select(cfg, "overrides.process_noise", default=None)
+    if sigma is not None:
+        sigma = omegaconf.OmegaConf.to_container(sigma) if isinstance(sigma, omegaconf.ListConfig) else sigma
+        env = ProcessNoise(env, sigma, seed=cfg.get("seed"))
+    return env, term_fn, reward_fn
+
+
+def _make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Callable]]:
     import mbrl.env
     import mbrl.util.env
 
@@ -55,4 +67,4 @@ def make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Cal
         ) from error
 
 
-__all__ = ["TOY_1D_ID", "Toy1DEnv", "box", "make_env", "toy_1d_reward"]
+__all__ = ["TOY_1D_ID", "ProcessNoise", "Toy1DEnv", "box", "make_env", "toy_1d_reward"]

@@ -20,6 +20,8 @@ from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression, ExpressionError
 from mbrl_symbolic.regressors import FrontEntry, build, fitted_expression, select_from_front
 
+from .noise import fit_noise
+
 log = logging.getLogger(__name__)
 
 Rows = Tuple[np.ndarray, np.ndarray]
@@ -50,6 +52,10 @@ class FitSettings:
             most rollout windows it uses, which bound its cost.
         delta: per observation output, whether it is a change of the observation (rollouts
             need it).
+        noise_model: ``constant``, ``heteroscedastic`` or ``auto`` to fit each output's
+            log-variance on the residuals (:mod:`mbrl_symbolic.fitting.noise`); None: a
+            deterministic model.
+        noise_regressor: the regressor of heteroscedastic noise models (a smaller budget).
     """
 
     regressor: omegaconf.DictConfig
@@ -64,6 +70,8 @@ class FitSettings:
     multistep_iterations: int = 50
     multistep_windows: int = 256
     delta: Tuple[bool, ...] = ()
+    noise_model: Optional[str] = None
+    noise_regressor: Optional[omegaconf.DictConfig] = None
 
 
 @dataclass
@@ -71,7 +79,8 @@ class OutputFit:
     """One output's result: the expression over the raw inputs, the candidates it was chosen from
     (raw inputs, held-out errors in the target's units), its own held-out mean squared error (NaN
     without held-out rows), whether the time limit stopped the search, whether the previous
-    round's expression was kept, and the fit's wall-clock seconds."""
+    round's expression was kept, the fit's wall-clock seconds, and the log-variance expression of
+    its noise model (None for a deterministic model)."""
 
     expression: Expression
     front: List[FrontEntry]
@@ -79,11 +88,32 @@ class OutputFit:
     time_bound: bool = False
     reused: bool = False
     seconds: float = 0.0
+    logvar: Optional[Expression] = None
 
 
 def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,
                max_time: Optional[int] = None, held_out: Optional[Rows] = None,
                previous: Optional[Tuple[Expression, float]] = None, output: int = 0) -> OutputFit:
+    """:func:`fit_mean`, then, for a probabilistic model, the noise model of its residuals on the
+    held-out rows (the training rows when there are fewer than 2)."""
+    fit = fit_mean(x, t, settings, random_state, max_time, held_out, previous, output)
+    if settings.noise_model is not None:
+        rows = held_out if held_out is not None and len(held_out[1]) >= 2 else (x, t)
+        residuals = rows[1] - _values(fit.expression, rows[0])
+        noise_settings = FitSettings(settings.noise_regressor or settings.regressor, settings.selection)
+
+        def search(xa: np.ndarray, za: np.ndarray, val: Rows) -> Expression:
+            return fit_mean(xa, za, noise_settings, random_state, max_time, val).expression
+
+        floor = 1e-12 * max(float(np.var(t)), 1e-300)
+        fit.logvar = fit_noise(settings.noise_model, rows[0], np.nan_to_num(residuals, nan=0.0, posinf=0.0,
+                                                                            neginf=0.0), search, _values, floor)
+    return fit
+
+
+def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,
+             max_time: Optional[int] = None, held_out: Optional[Rows] = None,
+             previous: Optional[Tuple[Expression, float]] = None, output: int = 0) -> OutputFit:
     """Fits output ``output``'s target ``t`` (N,) over inputs ``x`` (N, D), both finite, with
     optional held-out rows ``(x_val (M, D), t_val (M,))``: the user's known expression if there is
     one (constants refitted if ``settings.refit_known``), else the previous round's ``(expression,

@@ -42,6 +42,8 @@ class RoundResult:
         errors: ``errors[m][o]``, the expression's held-out mean squared error (NaN: unknown).
         reused: ``reused[m][o]``, whether the previous round's expression was kept.
         fit_seconds: ``fit_seconds[m][o]``, each fit's wall-clock seconds.
+        logvars: ``logvars[m][o]``, the noise model's log-variance expression (empty for a
+            deterministic model).
         target_low, target_high, target_mean: per output (shape (out,)), over every member's
             finite rows.
         rows: finite training rows per member.
@@ -55,6 +57,7 @@ class RoundResult:
     errors: List[List[float]]
     reused: List[List[bool]]
     fit_seconds: List[List[float]]
+    logvars: List[List[Expression]]
     target_low: np.ndarray
     target_high: np.ndarray
     target_mean: np.ndarray
@@ -184,6 +187,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                        errors=[[f.error for f in row] for row in fits],
                        reused=[[f.reused for f in row] for row in fits],
                        fit_seconds=[[f.seconds for f in row] for row in fits],
+                       logvars=[[f.logvar for f in row] for row in fits] if settings.noise_model else [],
                        target_low=all_y.min(axis=0), target_high=all_y.max(axis=0), target_mean=all_y.mean(axis=0),
                        rows=[len(y) for _, y in finite_data], dropped_rows=dropped, time_bound_fits=time_bound,
                        wall_s=wall)

@@ -14,10 +14,11 @@ from mbrl.models import Ensemble
 
 from mbrl_symbolic import equations, persistence
 from mbrl_symbolic.checks import ConfigError, check_int, check_positive_seconds
-from mbrl_symbolic.evaluation import EVALUATORS, Evaluator, OutputGuard
+from mbrl_symbolic.evaluation import EVALUATORS, Evaluator, OutputGuard, TracedEvaluator
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.backends import BACKENDS, Backend, make_backend
 from mbrl_symbolic.fitting import FitSettings, RoundResult, canonical_rows, fit_round
+from mbrl_symbolic.fitting.noise import NOISE_MODELS
 from mbrl_symbolic.parsing import ParseError, parse
 from mbrl_symbolic.persistence import ModelFileError, ModelState
 from mbrl_symbolic.regressors import SELECTION_RULES, FrontEntry, RegressorCfg, check_regressor
@@ -102,6 +103,13 @@ class SymbolicEnsemble(Ensemble):
             the search on open-loop rollouts of this many steps along the training trajectories
             (:mod:`mbrl_symbolic.fitting.multistep`); 1 (the default) fits one-step errors only.
         multistep_iterations (int): L-BFGS iterations of that fine-tuning, which bound its cost.
+        noise_model (str, optional): makes the ensemble probabilistic, as PETS' Gaussian members:
+            each output also gets a log-variance expression fitted on the residuals of its mean on
+            the member's out-of-bag rows (:mod:`mbrl_symbolic.fitting.noise`): ``constant``,
+            ``heteroscedastic`` (a searched function of the inputs) or ``auto`` (the latter where it
+            predicts held-out residuals better). ``forward`` then returns ``(mean, logvar)``, the
+            planner samples from it, and scores and elites use the Gaussian negative
+            log-likelihood. ``None`` (the default): a deterministic ensemble scored by squared error.
         normalized_inputs (bool): whether MBRL-lib's wrapper normalises the inputs
             (``algorithm.normalize``). Must be false: the model standardises its inputs itself and
             writes its equations in the environment's raw variables.
@@ -112,7 +120,7 @@ class SymbolicEnsemble(Ensemble):
         evaluator (str): ``compiled`` (the planner's no-grad CPU calls run as one compiled C
             function per round, see :mod:`mbrl_symbolic.evaluation.compiled`; the torch path
             where that is unavailable) or ``torch`` (traced torch graphs only).
-        deterministic (bool): must stay ``True``: the members are deterministic expressions.
+        deterministic (bool): whether the ensemble is deterministic: must be ``noise_model is None``.
     """
 
     def __init__(
@@ -144,6 +152,7 @@ class SymbolicEnsemble(Ensemble):
         seed_equations: Optional[Mapping[str, Sequence[str]]] = None,
         multistep_horizon: int = 1,
         multistep_iterations: int = 50,
+        noise_model: Optional[str] = None,
         normalized_inputs: bool = False,
         obs_process_fn: Optional[str] = None,
         env: Optional[str] = None,
@@ -159,8 +168,12 @@ class SymbolicEnsemble(Ensemble):
         if num_elites is not None and check_int("overrides.num_elites", num_elites, 1) > ensemble_size:
             raise ConfigError(f"overrides.num_elites={num_elites} exceeds dynamics_model.ensemble_size="
                               f"{ensemble_size}; choose num_elites between 1 and {ensemble_size}.")
-        if not deterministic:
-            raise ConfigError("SymbolicEnsemble members are deterministic; set deterministic=true.")
+        if noise_model is not None and noise_model not in NOISE_MODELS:
+            raise ConfigError(f"dynamics_model.noise_model={noise_model!r}; use one of {', '.join(NOISE_MODELS)} or null.")
+        if bool(deterministic) != (noise_model is None):
+            raise ConfigError(f"dynamics_model.deterministic={deterministic} does not fit noise_model={noise_model}: a "
+                              "deterministic ensemble has no noise model (dynamics_model=symbolic), a probabilistic one "
+                              "has one (dynamics_model=symbolic_gaussian).")
         if model_selection not in SELECTION_RULES:
             raise ConfigError(f"dynamics_model.model_selection={model_selection!r}; use one of "
                               f"{', '.join(SELECTION_RULES)}.")
@@ -188,7 +201,7 @@ class SymbolicEnsemble(Ensemble):
             raise ConfigError(
                 f"in_size={in_size} and out_size={out_size} (learned_rewards={learned_rewards}) do not describe "
                 "[obs, act] -> [obs, reward?]; leave in_size/out_size unset so MBRL-lib fills them from the env.")
-        super().__init__(ensemble_size, device, propagation_method, deterministic=True)
+        super().__init__(ensemble_size, device, propagation_method, deterministic=noise_model is None)
         self.in_size, self.out_size, self.obs_size = in_size, out_size, obs_size
         self.regressor_cfg, time_boundable = check_regressor(regressor)
         fit_time_limit = check_positive_seconds("dynamics_model.fit_time_limit", fit_time_limit, "per training round")
@@ -213,7 +226,8 @@ class SymbolicEnsemble(Ensemble):
                                     multistep_iterations=check_int("dynamics_model.multistep_iterations",
                                                                    multistep_iterations, 1),
                                     delta=tuple(self.variables.target_is_delta and o not in self.variables.no_delta_list
-                                                for o in range(obs_size)))
+                                                for o in range(obs_size)),
+                                    noise_model=noise_model, noise_regressor=_smaller(self.regressor_cfg))
         self.evaluator_cls = EVALUATORS[evaluator]
         self.fit_backend, self.n_jobs, self.ray_address = fit_backend, n_jobs, ray_address
         self._backend: Optional[Backend] = None
@@ -234,7 +248,11 @@ class SymbolicEnsemble(Ensemble):
         # evaluations since the last update; see set_elite.
         self._scores: Optional[Tuple[int, torch.Tensor, int]] = None
         self._evaluator: Optional[Evaluator] = None
+        self._noise: Optional[TracedEvaluator] = None  # the log-variance expressions, if probabilistic
+        self._noise_constants = torch.zeros(0, dtype=torch.float64, device=self.device)
         self._set_expressions([[Expression.constant(0.0, in_size)] * out_size for _ in range(ensemble_size)])
+        if noise_model is not None:
+            self._set_noise([[Expression.constant(0.0, in_size)] * out_size for _ in range(ensemble_size)])
 
     def _parse_equations(self, key: str, given: Mapping[str, Sequence[str]]) -> List[List[Expression]]:
         """Per output, the expressions of ``given`` (output name -> next-value equations), in the
@@ -275,6 +293,17 @@ class SymbolicEnsemble(Ensemble):
         self._evaluator = evaluator
         self._version += 1
 
+    def _set_noise(self, logvars: List[List[Expression]]):
+        self._noise = TracedEvaluator(logvars)
+        self._noise_constants = torch.tensor(self._noise.initial_constants, dtype=torch.float64, device=self.device)
+
+    def noise_expressions(self) -> List[List[Expression]]:
+        """The ``[member][output]`` log-variance expressions (empty for a deterministic ensemble)."""
+        return [] if self._noise is None else self._noise.members
+
+    def _noise_state(self) -> List[List[Expression]]:
+        return self.noise_expressions()
+
     def expressions(self) -> List[List[Expression]]:
         """The current ``[member][output]`` expressions, with the current constant values."""
         values, offset, out = self.constants.detach().cpu().tolist(), 0, []
@@ -290,6 +319,8 @@ class SymbolicEnsemble(Ensemble):
         super()._apply(fn, recurse)
         if "constants" in self._parameters:  # Ensemble.__init__ moves the model before it exists
             self.device = self.constants.device
+            if "_noise_constants" in self.__dict__:
+                self._noise_constants = self._noise_constants.to(self.device)
         return self
 
     # ------------------------------------------------------------------ training
@@ -343,6 +374,8 @@ class SymbolicEnsemble(Ensemble):
 
     def _use_round(self, result: RoundResult):
         self._set_expressions(result.members)
+        if self._noise is not None:
+            self._set_noise(result.logvars)
         self.fronts, self.errors = result.fronts, result.errors
         self.last_round = result
         self.guard.set_band(result.target_low, result.target_high, result.target_mean)
@@ -362,18 +395,25 @@ class SymbolicEnsemble(Ensemble):
 
     def forward(self, x: torch.Tensor, rng: Optional[torch.Generator] = None,  # type: ignore[override]
                 propagation_indices: Optional[torch.Tensor] = None,
-                use_propagation: bool = True) -> Tuple[torch.Tensor, None]:
-        """Predicts outputs; see the class docstring for shapes. Returns ``(mean, None)``."""
+                use_propagation: bool = True) -> Tuple[torch.Tensor, Optional[torch.Tensor]]:
+        """Predicts outputs; see the class docstring for shapes. Returns ``(mean, logvar)``,
+        ``logvar`` None for a deterministic ensemble."""
         self._ensure_fitted()
         self._check_input(x)
         if not use_propagation or self.propagation_method is None:
-            return self._all_members(x), None
+            return self._all_members(x), self._all_logvars(x)
         if x.ndim != 2:
             raise ValueError(f"propagation {self.propagation_method!r} needs (B, {self.in_size}) input, "
                              f"got {tuple(x.shape)}.")
         if self.propagation_method == "expectation":
-            return self.guard(torch.stack([self._evaluator.member(m, x, self.constants)
-                                            for m in self.elite_models]).mean(dim=0)), None
+            means = torch.stack([self._evaluator.member(m, x, self.constants) for m in self.elite_models])
+            if self._noise is None:
+                return self.guard(means.mean(dim=0)), None
+            variances = torch.stack([self._bounded(self._noise.member(m, x, self._noise_constants))
+                                     for m in self.elite_models]).exp()
+            # The moments of the elites' mixture: mean of variances plus variance of means.
+            total = variances.mean(dim=0) + means.var(dim=0, unbiased=False)
+            return self.guard(means.mean(dim=0)), self._bounded(torch.log(total))
         if self.propagation_method == "random_model":
             propagation_indices = self.sample_propagation_indices(x.shape[0], rng)
         elif propagation_indices is None:
@@ -385,26 +425,47 @@ class SymbolicEnsemble(Ensemble):
                                                   propagation_indices.max() < len(self.elite_models)):
             raise ValueError(f"propagation_indices must lie in [0, {len(self.elite_models)}) (positions among the "
                              "elites); sample them with reset_1d() after the last training round.")
-        return self._evaluator.routed(self.elite_models, x, self.constants, propagation_indices, self.guard), None
+        mean = self._evaluator.routed(self.elite_models, x, self.constants, propagation_indices, self.guard)
+        if self._noise is None:
+            return mean, None
+        return mean, self._bounded(self._noise.routed(self.elite_models, x, self._noise_constants, propagation_indices))
+
+    def _all_logvars(self, x: torch.Tensor) -> Optional[torch.Tensor]:
+        if self._noise is None:
+            return None
+        rows = [x[m] if x.ndim == 3 else x for m in range(self.num_members)]
+        return self._bounded(torch.stack([self._noise.member(m, r, self._noise_constants) for m, r in enumerate(rows)]))
+
+    def _bounded(self, logvar: torch.Tensor) -> torch.Tensor:
+        """Log-variances inside [log(1e-16 w^2), log(w^2)], w the guard band's width; NaN -> the top."""
+        width = (self.guard.output_high - self.guard.output_low).clamp(1e-150, 1e150)
+        low, high = torch.log(1e-16 * width**2).to(logvar.dtype), torch.log(width**2).to(logvar.dtype)
+        return torch.clamp(torch.where(torch.isnan(logvar), high, logvar), low, high)
 
     def sample_propagation_indices(self, batch_size: int, rng: Optional[torch.Generator] = None) -> torch.Tensor:
         """One elite position (an index into ``elite_models``) per row, shape (batch_size,)."""
         device = rng.device if rng is not None else self.device
         return torch.randint(len(self.elite_models), (batch_size,), generator=rng, device=device).to(self.device)
 
+    def _score(self, model_in: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """Elementwise squared error, or Gaussian negative log-likelihood if probabilistic: (E, B, out)."""
+        mean, logvar = self.forward(model_in, use_propagation=False)
+        error = (mean - target.to(mean.dtype)) ** 2
+        if logvar is None:
+            return error
+        return 0.5 * (math.log(2 * math.pi) + logvar + error / logvar.exp())
+
     def loss(self, model_in: torch.Tensor, target: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, Dict]:
-        """Mean squared error of every member on its slice of the batch."""
+        """Mean squared error (Gaussian NLL if probabilistic) of every member on its slice of the batch."""
         self._check_pair(model_in, target)
-        pred, _ = self.forward(model_in, use_propagation=False)
-        return ((pred - target.to(pred.dtype)) ** 2).mean(), {}
+        return self._score(model_in, target).mean(), {}
 
     def eval_score(self, model_in: torch.Tensor, target: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, Dict]:
-        """Non-reduced squared error, (E, B, out_size), as ``ModelTrainer.evaluate`` expects; also
-        recorded for :meth:`set_elite`."""
+        """Non-reduced squared error (Gaussian NLL if probabilistic), (E, B, out_size), as
+        ``ModelTrainer.evaluate`` expects; also recorded for :meth:`set_elite`."""
         self._check_pair(model_in, target)
         with torch.no_grad():
-            pred, _ = self.forward(model_in, use_propagation=False)
-            score = (pred - target.to(pred.dtype)) ** 2
+            score = self._score(model_in, target)
         if self._scores is None or self._scores[0] != self._version:
             self._scores = (self._version, torch.zeros(self.num_members, dtype=torch.float64), 0)
         version, total, count = self._scores
@@ -432,7 +493,8 @@ class SymbolicEnsemble(Ensemble):
     def _state(self) -> ModelState:
         g = self.guard
         return ModelState(self.expressions(), list(self.elite_models), g.output_low.tolist(), g.output_high.tolist(),
-                          g.output_fallback.tolist(), self.fit_rounds, self._fingerprint, self.fronts, self.errors)
+                          g.output_fallback.tolist(), self.fit_rounds, self._fingerprint, self.fronts, self.errors,
+                          self._noise_state())
 
     def get_extra_state(self) -> Dict[str, Any]:
         return persistence.to_document(self._state(), self.in_size, self.out_size)
@@ -445,6 +507,10 @@ class SymbolicEnsemble(Ensemble):
             getattr(self.guard, name).copy_(torch.tensor(getattr(parsed, name), dtype=torch.float64))
         self.fit_rounds, self._fingerprint, self._pending = parsed.fit_rounds, parsed.fingerprint, []
         self.fronts, self.errors = parsed.fronts, parsed.errors
+        if self._noise is not None:
+            if not parsed.logvars:
+                raise ModelFileError("this probabilistic model's file has no noise model (logvars)")
+            self._set_noise(parsed.logvars)
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # The constants' shape depends on the expressions: rebuild them before torch copies values.
@@ -487,4 +553,15 @@ class SymbolicEnsemble(Ensemble):
         """Every member's equations (text and LaTeX) and the elites, as written to ``equations.json``."""
         self._ensure_fitted()
         return equations.report(self.expressions(), self.elite_models, self.variables, self.fit_rounds, digits,
-                                self.fronts)
+                                self.fronts, self.noise_expressions())
+
+
+def _smaller(regressor):
+    """The regressor for noise models: log squared residuals never fit well, so a poor fit must not
+    extend the search (``retry_factor`` 1) and the budget is capped at 5e4 evaluations."""
+    cfg = regressor.copy()
+    if "retry_factor" in cfg:
+        cfg.retry_factor = 1
+    if "max_evaluations" in cfg:
+        cfg.max_evaluations = min(int(cfg.max_evaluations), 50_000)
+    return cfg

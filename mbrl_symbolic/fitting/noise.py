@@ -1,0 +1,58 @@
+"""Noise models: each output's predictive variance, fitted on the residuals of its mean on rows the
+member did not train on (its out-of-bag rows).
+
+A noise model is an expression for the log-variance: a constant (homoscedastic), or a searched
+function of the inputs (heteroscedastic), fitted to ``log(r^2)`` of the residuals ``r`` plus
+``-E[log chi^2_1]``, which makes it an estimate of ``log sigma^2(x)``. ``auto`` keeps the
+heteroscedastic one only where it predicts held-out residuals better (lower Gaussian negative
+log-likelihood on the other half of the rows).
+"""
+import math
+from typing import Callable, Optional, Tuple
+
+import numpy as np
+
+from mbrl_symbolic.expression import Expression
+
+NOISE_MODELS = ("constant", "heteroscedastic", "auto")
+# -E[log X] for X ~ chi^2 with 1 degree of freedom: -(digamma(1/2) + log 2).
+LOG_CHI2_BIAS = 1.2703628454614782
+
+Search = Callable[[np.ndarray, np.ndarray, Tuple[np.ndarray, np.ndarray]], Expression]
+Values = Callable[[Expression, np.ndarray], np.ndarray]
+
+
+def gaussian_nll(residuals: np.ndarray, logvar: np.ndarray) -> float:
+    """Mean negative log-likelihood of ``residuals`` under N(0, exp(logvar)) (elementwise)."""
+    return float(np.mean(0.5 * (math.log(2 * math.pi) + logvar + residuals**2 / np.exp(logvar))))
+
+
+def fit_noise(kind: str, x: np.ndarray, residuals: np.ndarray, search: Search, values: Values,
+              floor: float) -> Expression:
+    """The log-variance expression of residuals ``residuals`` (N,) at inputs ``x`` (N, D).
+
+    Args:
+        kind: ``constant``, ``heteroscedastic`` or ``auto`` (see the module docstring).
+        search: fits an expression to ``(x, z)`` with held-out rows (the mean's own search).
+        values: evaluates an expression on rows.
+        floor: the smallest variance (e.g. the target's round-off), so that an exact law's zero
+            residuals give a finite log-variance.
+    """
+    n_inputs = x.shape[1]
+    squared = residuals**2 + floor
+    constant = Expression.constant(math.log(float(np.mean(squared))), n_inputs)
+    if kind == "constant" or len(residuals) < 8:
+        return constant
+    a, b = np.arange(0, len(residuals), 2), np.arange(1, len(residuals), 2)
+    z = np.log(squared) + LOG_CHI2_BIAS
+    varying = search(x[a], z[a], (x[b], z[b]))
+    if kind == "heteroscedastic":
+        return varying
+    half = math.log(float(np.mean(squared[a])))
+    varying_nll = gaussian_nll(residuals[b], _bounded(values(varying, x[b]), floor))
+    return varying if varying_nll < gaussian_nll(residuals[b], np.full(len(b), half)) else constant
+
+
+def _bounded(logvar: np.ndarray, floor: float, ceiling: Optional[float] = None) -> np.ndarray:
+    logvar = np.where(np.isfinite(logvar), logvar, math.log(floor) if ceiling is None else ceiling)
+    return np.clip(logvar, math.log(floor), 700.0)
