@@ -34,3 +34,9 @@ def check_names(key: str, names: Optional[Sequence[Any]], size: int, default: st
     if len(names) != size or len(set(names)) != size or not all(n.isidentifier() for n in names):
         raise ConfigError(f"{key} must list {size} distinct identifiers, got {names}.")
     return names
+
+
+def check_choice(key: str, value: Any, choices: Sequence[Any]) -> Any:
+    if value not in choices:
+        raise ConfigError(f"{key}={value!r} is not supported; use one of {', '.join(map(str, choices))}.")
+    return value

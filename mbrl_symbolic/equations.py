@@ -1,13 +1,14 @@
 """Expressions as equations a researcher reads: sympy (both ways), LaTeX and Markdown."""
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import sympy
 from sympy.codegen.cfunctions import log1p
 
 from mbrl_symbolic.checks import ConfigError, check_names
 from mbrl_symbolic.expression import ARITY, BINARY, UNARY, Expression, ExpressionError, Node
+from mbrl_symbolic.parsing import ParseError, parse
 from mbrl_symbolic.variable_names import known_names
 
 SYMPY_UNARY: Dict[str, Callable[[sympy.Expr], sympy.Expr]] = {
@@ -242,6 +243,16 @@ class Variables:
     no_delta_list: List[int] = field(default_factory=list)
     learned_rewards: bool = False
 
+    @property
+    def delta(self) -> List[bool]:
+        """Per observation output, whether it is a change of the observation."""
+        return [self.target_is_delta and o not in self.no_delta_list for o in range(len(self.observations))]
+
+    @property
+    def outputs(self) -> List[str]:
+        """The outputs' names as equations write them without the prime (``reward`` last, if learned)."""
+        return [*self.observations, *(["reward"] if self.learned_rewards else [])]
+
     def equations(self, outputs: Sequence[Expression], digits: int = 0) -> List[sympy.Eq]:
         """Per output, ``name' = ...`` (or ``reward = ...``), constants rounded to ``digits``
         significant digits when ``digits`` > 0."""
@@ -261,6 +272,32 @@ class Variables:
         if digits:
             rhs = rhs.xreplace({f: sympy.Float(f, digits) for f in rhs.atoms(sympy.Float)})
         return sympy.Eq(lhs, rhs, evaluate=False)
+
+
+def target_expressions(key: str, given: Mapping[str, Sequence[str]], variables: Variables, in_size: int
+                       ) -> List[List[Expression]]:
+    """Per output, the expressions of ``given`` (output name -> next-value equations over the
+    input names, read by :func:`mbrl_symbolic.parsing.parse`) in the model's target form: the
+    change of the observation for delta outputs. ``key`` names the setting in errors."""
+    unknown = sorted(set(given) - set(variables.outputs))
+    if unknown:
+        raise ConfigError(f"dynamics_model.{key}: unknown output(s) {', '.join(unknown)}; the outputs are "
+                          f"{', '.join(variables.outputs)}.")
+    parsed: List[List[Expression]] = [[] for _ in variables.outputs]
+    for name, texts in given.items():
+        o = variables.outputs.index(name)
+        for text in ([texts] if isinstance(texts, str) else texts):
+            try:
+                expr = parse(str(text), variables.inputs)
+            except ParseError as e:
+                raise ConfigError(f"dynamics_model.{key}.{name}: {e}") from None
+            if o < len(variables.observations) and variables.delta[o]:
+                if name not in variables.inputs:
+                    raise ConfigError(f"dynamics_model.{key}.{name}: the model predicts the change of {name}, which "
+                                      f"is not among its inputs ({', '.join(variables.inputs)}).")
+                expr = Expression((("sub",), *expr.nodes, ("var", variables.inputs.index(name))), in_size)
+            parsed[o].append(expr)
+    return parsed
 
 
 def model_variables(in_size: int, obs_size: int, obs_names: Optional[Sequence[str]],

@@ -64,6 +64,8 @@ SELECTS = {
                                 "dynamics_model.deterministic": True, "dynamics_model.num_layers": 4},
     ("dynamics_model", "symbolic"): {"dynamics_model._target_": "mbrl_symbolic.SymbolicEnsemble",
                                      "dynamics_model.regressor._target_": "mbrl_symbolic.regressors.OperonRegressor"},
+    ("dynamics_model", "symbolic_gaussian"): {"dynamics_model._target_": "mbrl_symbolic.SymbolicEnsemble",
+                                              "dynamics_model.noise_model": "auto", "dynamics_model.deterministic": False},
     ("dynamics_model", "sindy"): {"dynamics_model._target_": "mbrl_symbolic.SymbolicEnsemble",
                                   "dynamics_model.regressor._target_": "mbrl_symbolic.regressors.SINDyRegressor"},
     ("overrides", "pets_toy_1d"): {"overrides.env": "toy_1d", "overrides.env_cfg._target_": "mbrl_symbolic.envs.Toy1DEnv"},

@@ -3,8 +3,9 @@ path (:mod:`.traced`), the compiled planner path (:mod:`.compiled`) and the outp
 from .base import Evaluator
 from .compiled import CompiledEvaluator
 from .guard import OutputGuard
+from .noise import LogVariance
 from .traced import TracedEvaluator, compile_expression
 
 EVALUATORS = {"compiled": CompiledEvaluator, "torch": TracedEvaluator}
 
-__all__ = ["EVALUATORS", "CompiledEvaluator", "Evaluator", "OutputGuard", "TracedEvaluator", "compile_expression"]
+__all__ = ["EVALUATORS", "CompiledEvaluator", "Evaluator", "LogVariance", "OutputGuard", "TracedEvaluator", "compile_expression"]

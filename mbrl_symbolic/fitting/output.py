@@ -202,8 +202,8 @@ def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out
 
 def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expression:
     """``expr`` with its constants refitted to ``t`` (N,) on ``x`` (N, D) by least squares
-    (Levenberg-Marquardt from the current values, scipy), or ``expr`` itself when that does not
-    lower the squared error or leaves a non-finite prediction."""
+    (Levenberg-Marquardt from the current values, scipy, at most 50 evaluations), or ``expr``
+    itself when that does not lower the squared error or leaves a non-finite prediction."""
     k = len(expr.constants)
     if k == 0 or len(t) < 1:
         return expr
@@ -225,8 +225,10 @@ def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expressio
     if not np.isfinite(before).all():
         return expr
     try:
+        # From a law that still holds LM converges in a few steps; the cap bounds a round's cost
+        # where it does not (each step costs a Jacobian of all rows).
         fit = scipy.optimize.least_squares(residual, start, jac=jacobian, method="lm" if len(t) >= k else "trf",
-                                           max_nfev=100 * (k + 1))
+                                           max_nfev=50)
     except (ValueError, np.linalg.LinAlgError):
         return expr
     after = residual(fit.x)

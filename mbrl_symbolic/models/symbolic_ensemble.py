@@ -13,15 +13,15 @@ from torch import nn
 from mbrl.models import Ensemble
 
 from mbrl_symbolic import equations, persistence
-from mbrl_symbolic.checks import ConfigError, check_int, check_positive_seconds
-from mbrl_symbolic.evaluation import EVALUATORS, Evaluator, OutputGuard, TracedEvaluator
+from mbrl_symbolic.checks import ConfigError, check_choice, check_int, check_positive_seconds
+from mbrl_symbolic.evaluation import EVALUATORS, Evaluator, LogVariance, OutputGuard
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.backends import BACKENDS, Backend, make_backend
-from mbrl_symbolic.fitting import FitSettings, RoundResult, canonical_rows, fit_round
-from mbrl_symbolic.fitting.noise import NOISE_MODELS
-from mbrl_symbolic.parsing import ParseError, parse
+from mbrl_symbolic.fitting import RoundResult, canonical_rows, fit_round
 from mbrl_symbolic.persistence import ModelFileError, ModelState
-from mbrl_symbolic.regressors import SELECTION_RULES, FrontEntry, RegressorCfg, check_regressor
+from mbrl_symbolic.regressors import FrontEntry, RegressorCfg, check_regressor
+
+from .settings import fit_settings
 
 log = logging.getLogger(__name__)
 
@@ -168,28 +168,6 @@ class SymbolicEnsemble(Ensemble):
         if num_elites is not None and check_int("overrides.num_elites", num_elites, 1) > ensemble_size:
             raise ConfigError(f"overrides.num_elites={num_elites} exceeds dynamics_model.ensemble_size="
                               f"{ensemble_size}; choose num_elites between 1 and {ensemble_size}.")
-        if noise_model is not None and noise_model not in NOISE_MODELS:
-            raise ConfigError(f"dynamics_model.noise_model={noise_model!r}; use one of {', '.join(NOISE_MODELS)} or null.")
-        if bool(deterministic) != (noise_model is None):
-            raise ConfigError(f"dynamics_model.deterministic={deterministic} does not fit noise_model={noise_model}: a "
-                              "deterministic ensemble has no noise model (dynamics_model=symbolic), a probabilistic one "
-                              "has one (dynamics_model=symbolic_gaussian).")
-        if model_selection not in SELECTION_RULES:
-            raise ConfigError(f"dynamics_model.model_selection={model_selection!r}; use one of "
-                              f"{', '.join(SELECTION_RULES)}.")
-        if pole_margin is not None and (isinstance(pole_margin, bool) or not isinstance(pole_margin, (int, float))
-                                        or not 0 <= pole_margin < 1e6):
-            raise ConfigError(f"dynamics_model.pole_margin must be a number >= 0 or null, got {pole_margin!r}.")
-        if fit_backend not in BACKENDS:
-            raise ConfigError(f"dynamics_model.fit_backend={fit_backend!r}; use one of {', '.join(BACKENDS)}.")
-        check_int("dynamics_model.n_jobs", n_jobs, 1)
-        if search_rows is not None:
-            check_int("dynamics_model.search_rows", search_rows, 2)
-        if reuse_tolerance is not None and (isinstance(reuse_tolerance, bool) or not isinstance(
-                reuse_tolerance, (int, float)) or not 0 <= reuse_tolerance < math.inf):
-            raise ConfigError(f"dynamics_model.reuse_tolerance must be a number >= 0 or null, got {reuse_tolerance!r}.")
-        if evaluator not in EVALUATORS:
-            raise ConfigError(f"dynamics_model.evaluator={evaluator!r}; use one of {', '.join(EVALUATORS)}.")
         if normalized_inputs:
             raise ConfigError("algorithm.normalize=true: SymbolicEnsemble standardises its inputs itself and writes "
                               "its equations in the environment's raw variables; set algorithm.normalize=false.")
@@ -214,22 +192,20 @@ class SymbolicEnsemble(Ensemble):
         self.variables = equations.model_variables(in_size, obs_size, obs_names, act_names, obs_process_fn,
                                                    target_is_delta, no_delta_list, learned_rewards, env)
         self.obs_names, self.act_names = self.variables.observations, self.variables.actions
-        if known_equations_mode not in ("fixed", "refit"):
-            raise ConfigError(f"dynamics_model.known_equations_mode={known_equations_mode!r}; use fixed or refit.")
-        known = self._parse_equations("known_equations", {k: [v] for k, v in (known_equations or {}).items()})
-        seeds = self._parse_equations("seed_equations", seed_equations or {})
-        self.settings = FitSettings(self.regressor_cfg, model_selection, None if pole_margin is None else float(pole_margin),
-                                    search_rows, None if reuse_tolerance is None else float(reuse_tolerance),
-                                    known=tuple(k[0] if k else None for k in known),
-                                    refit_known=known_equations_mode == "refit", seeds=tuple(map(tuple, seeds)),
-                                    multistep_horizon=check_int("dynamics_model.multistep_horizon", multistep_horizon, 1),
-                                    multistep_iterations=check_int("dynamics_model.multistep_iterations",
-                                                                   multistep_iterations, 1),
-                                    delta=tuple(self.variables.target_is_delta and o not in self.variables.no_delta_list
-                                                for o in range(obs_size)),
-                                    noise_model=noise_model, noise_regressor=_smaller(self.regressor_cfg))
+        self.settings = fit_settings(
+            self.regressor_cfg, self.variables, in_size, model_selection=model_selection, pole_margin=pole_margin,
+            search_rows=search_rows, reuse_tolerance=reuse_tolerance, known_equations=known_equations,
+            known_equations_mode=known_equations_mode, seed_equations=seed_equations,
+            multistep_horizon=multistep_horizon, multistep_iterations=multistep_iterations, noise_model=noise_model)
+        if bool(deterministic) != (noise_model is None):
+            raise ConfigError(f"dynamics_model.deterministic={deterministic} does not fit noise_model={noise_model}: a "
+                              "deterministic ensemble has no noise model (dynamics_model=symbolic), a probabilistic one "
+                              "has one (dynamics_model=symbolic_gaussian).")
+        check_choice("dynamics_model.fit_backend", fit_backend, BACKENDS)
+        check_choice("dynamics_model.evaluator", evaluator, EVALUATORS)
         self.evaluator_cls = EVALUATORS[evaluator]
-        self.fit_backend, self.n_jobs, self.ray_address = fit_backend, n_jobs, ray_address
+        self.fit_backend, self.ray_address = fit_backend, ray_address
+        self.n_jobs = check_int("dynamics_model.n_jobs", n_jobs, 1)
         self._backend: Optional[Backend] = None
         self.seed = 0 if seed is None else int(seed)
 
@@ -248,37 +224,10 @@ class SymbolicEnsemble(Ensemble):
         # evaluations since the last update; see set_elite.
         self._scores: Optional[Tuple[int, torch.Tensor, int]] = None
         self._evaluator: Optional[Evaluator] = None
-        self._noise: Optional[TracedEvaluator] = None  # the log-variance expressions, if probabilistic
-        self._noise_constants = torch.zeros(0, dtype=torch.float64, device=self.device)
+        self._noise: Optional[LogVariance] = None  # the noise models, if probabilistic
         self._set_expressions([[Expression.constant(0.0, in_size)] * out_size for _ in range(ensemble_size)])
         if noise_model is not None:
-            self._set_noise([[Expression.constant(0.0, in_size)] * out_size for _ in range(ensemble_size)])
-
-    def _parse_equations(self, key: str, given: Mapping[str, Sequence[str]]) -> List[List[Expression]]:
-        """Per output, the expressions of ``given`` (output name -> next-value equations), in the
-        model's target form (a change of the observation for delta outputs)."""
-        outputs = [*self.variables.observations, *(["reward"] if self.variables.learned_rewards else [])]
-        unknown = sorted(set(given) - set(outputs))
-        if unknown:
-            raise ConfigError(f"dynamics_model.{key}: unknown output(s) {', '.join(unknown)}; the outputs are "
-                              f"{', '.join(outputs)}.")
-        parsed: List[List[Expression]] = [[] for _ in outputs]
-        for name, texts in given.items():
-            o = outputs.index(name)
-            for text in ([texts] if isinstance(texts, str) else texts):
-                try:
-                    expr = parse(str(text), self.variables.inputs)
-                except ParseError as e:
-                    raise ConfigError(f"dynamics_model.{key}.{name}: {e}") from None
-                if o < len(self.variables.observations) and self.variables.target_is_delta \
-                        and o not in self.variables.no_delta_list:
-                    if name not in self.variables.inputs:
-                        raise ConfigError(f"dynamics_model.{key}.{name}: the model predicts the change of {name}, "
-                                          f"which is not among its inputs ({', '.join(self.variables.inputs)}).")
-                    current = Expression((("var", self.variables.inputs.index(name)),), self.in_size)
-                    expr = Expression((("sub",), *expr.nodes, *current.nodes), self.in_size)
-                parsed[o].append(expr)
-        return parsed
+            self._noise = LogVariance([[Expression.constant(0.0, in_size)] * out_size] * ensemble_size, self.device)
 
     # ------------------------------------------------------------------ expressions
     def _set_expressions(self, members: List[List[Expression]]):
@@ -293,16 +242,9 @@ class SymbolicEnsemble(Ensemble):
         self._evaluator = evaluator
         self._version += 1
 
-    def _set_noise(self, logvars: List[List[Expression]]):
-        self._noise = TracedEvaluator(logvars)
-        self._noise_constants = torch.tensor(self._noise.initial_constants, dtype=torch.float64, device=self.device)
-
     def noise_expressions(self) -> List[List[Expression]]:
         """The ``[member][output]`` log-variance expressions (empty for a deterministic ensemble)."""
         return [] if self._noise is None else self._noise.members
-
-    def _noise_state(self) -> List[List[Expression]]:
-        return self.noise_expressions()
 
     def expressions(self) -> List[List[Expression]]:
         """The current ``[member][output]`` expressions, with the current constant values."""
@@ -319,8 +261,8 @@ class SymbolicEnsemble(Ensemble):
         super()._apply(fn, recurse)
         if "constants" in self._parameters:  # Ensemble.__init__ moves the model before it exists
             self.device = self.constants.device
-            if "_noise_constants" in self.__dict__:
-                self._noise_constants = self._noise_constants.to(self.device)
+            if self.__dict__.get("_noise") is not None:
+                self._noise.to(self.device)
         return self
 
     # ------------------------------------------------------------------ training
@@ -375,7 +317,7 @@ class SymbolicEnsemble(Ensemble):
     def _use_round(self, result: RoundResult):
         self._set_expressions(result.members)
         if self._noise is not None:
-            self._set_noise(result.logvars)
+            self._noise = LogVariance(result.logvars, self.device)
         self.fronts, self.errors = result.fronts, result.errors
         self.last_round = result
         self.guard.set_band(result.target_low, result.target_high, result.target_mean)
@@ -409,11 +351,10 @@ class SymbolicEnsemble(Ensemble):
             means = torch.stack([self._evaluator.member(m, x, self.constants) for m in self.elite_models])
             if self._noise is None:
                 return self.guard(means.mean(dim=0)), None
-            variances = torch.stack([self._bounded(self._noise.member(m, x, self._noise_constants))
-                                     for m in self.elite_models]).exp()
+            variances = torch.stack([self._noise.member(m, x, self.guard) for m in self.elite_models]).exp()
             # The moments of the elites' mixture: mean of variances plus variance of means.
             total = variances.mean(dim=0) + means.var(dim=0, unbiased=False)
-            return self.guard(means.mean(dim=0)), self._bounded(torch.log(total))
+            return self.guard(means.mean(dim=0)), LogVariance.bounded(torch.log(total), self.guard)
         if self.propagation_method == "random_model":
             propagation_indices = self.sample_propagation_indices(x.shape[0], rng)
         elif propagation_indices is None:
@@ -428,19 +369,12 @@ class SymbolicEnsemble(Ensemble):
         mean = self._evaluator.routed(self.elite_models, x, self.constants, propagation_indices, self.guard)
         if self._noise is None:
             return mean, None
-        return mean, self._bounded(self._noise.routed(self.elite_models, x, self._noise_constants, propagation_indices))
+        return mean, self._noise.routed(self.elite_models, x, propagation_indices, self.guard)
 
     def _all_logvars(self, x: torch.Tensor) -> Optional[torch.Tensor]:
         if self._noise is None:
             return None
-        rows = [x[m] if x.ndim == 3 else x for m in range(self.num_members)]
-        return self._bounded(torch.stack([self._noise.member(m, r, self._noise_constants) for m, r in enumerate(rows)]))
-
-    def _bounded(self, logvar: torch.Tensor) -> torch.Tensor:
-        """Log-variances inside [log(1e-16 w^2), log(w^2)], w the guard band's width; NaN -> the top."""
-        width = (self.guard.output_high - self.guard.output_low).clamp(1e-150, 1e150)
-        low, high = torch.log(1e-16 * width**2).to(logvar.dtype), torch.log(width**2).to(logvar.dtype)
-        return torch.clamp(torch.where(torch.isnan(logvar), high, logvar), low, high)
+        return torch.stack([self._noise.member(m, x[m] if x.ndim == 3 else x, self.guard) for m in range(self.num_members)])
 
     def sample_propagation_indices(self, batch_size: int, rng: Optional[torch.Generator] = None) -> torch.Tensor:
         """One elite position (an index into ``elite_models``) per row, shape (batch_size,)."""
@@ -494,7 +428,7 @@ class SymbolicEnsemble(Ensemble):
         g = self.guard
         return ModelState(self.expressions(), list(self.elite_models), g.output_low.tolist(), g.output_high.tolist(),
                           g.output_fallback.tolist(), self.fit_rounds, self._fingerprint, self.fronts, self.errors,
-                          self._noise_state())
+                          self.noise_expressions())
 
     def get_extra_state(self) -> Dict[str, Any]:
         return persistence.to_document(self._state(), self.in_size, self.out_size)
@@ -510,7 +444,7 @@ class SymbolicEnsemble(Ensemble):
         if self._noise is not None:
             if not parsed.logvars:
                 raise ModelFileError("this probabilistic model's file has no noise model (logvars)")
-            self._set_noise(parsed.logvars)
+            self._noise = LogVariance(parsed.logvars, self.device)
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # The constants' shape depends on the expressions: rebuild them before torch copies values.
@@ -555,13 +489,3 @@ class SymbolicEnsemble(Ensemble):
         return equations.report(self.expressions(), self.elite_models, self.variables, self.fit_rounds, digits,
                                 self.fronts, self.noise_expressions())
 
-
-def _smaller(regressor):
-    """The regressor for noise models: log squared residuals never fit well, so a poor fit must not
-    extend the search (``retry_factor`` 1) and the budget is capped at 5e4 evaluations."""
-    cfg = regressor.copy()
-    if "retry_factor" in cfg:
-        cfg.retry_factor = 1
-    if "max_evaluations" in cfg:
-        cfg.max_evaluations = min(int(cfg.max_evaluations), 50_000)
-    return cfg
