@@ -30,7 +30,8 @@ class OperonRegressor:
 
     The search runs in ``chunks`` warm-started pieces. After each piece the expressions of Operon's
     current Pareto front (with ``objectives: [r2, length]``; a single best model otherwise) are
-    scored on the held-out rows passed as ``eval_set``. The search stops when ``patience`` pieces
+    scored on the held-out rows passed as ``eval_set`` (with fewer than 3, the fit has none and
+    runs its whole budget). The search stops when ``patience`` pieces
     in a row improved the front's lowest held-out error by less than 1 % while its held-out R2 is
     at least ``retry_r2``, when that error is zero to round-off, or when the budget is spent. A
     fit whose held-out R2 is below ``retry_r2`` is not stopped early: it searches on, up to
@@ -113,7 +114,7 @@ class OperonRegressor:
             eval_set: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> "OperonRegressor":
         self.check_params()
         X, y = np.asarray(X, dtype=np.float64), np.asarray(y, dtype=np.float64)
-        held_out = eval_set is not None and len(eval_set[1]) > 0
+        held_out = eval_set is not None and len(eval_set[1]) >= 3  # fewer rows say nothing about a fit
         budget = self.budget(len(X))
         piece = max(1, math.ceil(budget / self.chunks))
         search = pyoperon.sklearn.SymbolicRegressor(**self.operon, max_evaluations=piece, warm_start=True)
