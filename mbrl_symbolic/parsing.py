@@ -84,14 +84,25 @@ def parse(text: str, names: Sequence[str]) -> Expression:
             for argument in node.args:
                 emit(argument, depth + 1)
         else:
-            raise ParseError(f"{ast.unparse(node)[:60]!r} is not allowed in an equation: only numbers, the variables, "
+            raise ParseError(f"{_shown(node)} is not allowed in an equation: only numbers, the variables, "
                              f"+ - * / **, and {', '.join(sorted(FUNCTIONS))}(...)")
 
-    emit(tree.body, 0)
+    try:
+        emit(tree.body, 0)
+    except RecursionError:
+        raise ParseError(f"{text[:60]!r} is too deeply nested") from None
     try:
         return Expression(tuple(nodes), len(names))
     except ExpressionError as e:
         raise ParseError(str(e)) from None
+
+
+def _shown(node: ast.AST) -> str:
+    """The refused part, as the user wrote it (its node type if that cannot be printed)."""
+    try:
+        return repr(ast.unparse(node)[:60])
+    except (RecursionError, ValueError):
+        return f"a {type(node).__name__} expression"
 
 
 def _literal(node: ast.AST):

@@ -86,10 +86,10 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
         raise ModelFileError("model document must be a JSON object")
     if doc.get("format") != FILE_FORMAT:
         raise ModelFileError(f"not a {FILE_FORMAT} document (format={doc.get('format')!r})")
-    if doc.get("version") not in (1, FILE_VERSION):
+    if type(doc.get("version")) is not int or doc["version"] not in (1, FILE_VERSION):
         raise ModelFileError(f"file version {doc.get('version')!r} is not a supported version (1, {FILE_VERSION})")
     for key, value in {"in_size": in_size, "out_size": out_size, "ensemble_size": ensemble_size}.items():
-        if doc.get(key) != value:
+        if type(doc.get(key)) is not int or doc[key] != value:
             raise ModelFileError(f"file has {key}={doc.get(key)!r}, this model has {key}={value}")
     members = doc.get("members")
     if not isinstance(members, list) or len(members) != ensemble_size or any(

@@ -52,9 +52,11 @@ def score(model, test, steps: int) -> tuple:
             programs.append(compile_expression(expr, offset))
             offset += len(expr.constants)
         c = torch.tensor([v for e in outputs for v in e.constants], dtype=torch.float64)
+        def guard(out: torch.Tensor) -> torch.Tensor:  # each step's outputs, as the planner sees them
+            return ens.guard(torch.nn.functional.pad(out, (0, ens.out_size - len(delta))))[:, : len(delta)]
+
         with torch.no_grad():
-            predicted = ens.guard(torch.nn.functional.pad(rollout(programs, c, start, actions, delta),
-                                                          (0, ens.out_size - len(delta))))[..., : len(delta)]
+            predicted = rollout(programs, c, start, actions, delta, guard)
         errors.append(float((((predicted - targets) ** 2) / scale).mean()))
     return len(start), float(np.mean(errors))
 

@@ -129,14 +129,19 @@ class RecordingSINDy(SINDyRegressor):
 def test_searches_see_a_sample_and_constants_come_from_all_rows():
     rng = np.random.default_rng(2)
     x = rng.uniform(-1, 1, (2, 300, 2))
-    y = np.stack([0.25 * x[..., 0] + np.sin(x[..., 1]), x[..., 0] * x[..., 1]], -1)
-    settings = FitSettings(omegaconf.OmegaConf.create({"_target_": "test_backends.RecordingSINDy"}), search_rows=50)
+    law = np.stack([0.25 * x[..., 0] + 0.5 * x[..., 0] * x[..., 1] - 0.3 * x[..., 1] ** 2, x[..., 0] * x[..., 1]], -1)
+    y = law + rng.normal(0, 0.05, law.shape)  # noise: the 50-row and the 300-row optima differ
+    regressor = {"_target_": "test_backends.RecordingSINDy", "n_frequencies": 0}
+    settings = FitSettings(omegaconf.OmegaConf.create(regressor), search_rows=50)
     RecordingSINDy.rows = []
     result = fit_round([canonical_rows(x[m], y[m]) for m in range(2)], settings, seed=0, round_index=0)
     assert RecordingSINDy.rows and max(RecordingSINDy.rows) == 50
-    member = result.members[0][0]  # fitted on 50 rows, constants refitted on all 300: the law, to round-off
-    got = compile_expression(member, 0)(torch.tensor(x[0]), torch.tensor(member.constants, dtype=torch.float64))
-    np.testing.assert_allclose(got.numpy(), y[0, :, 0], atol=1e-9)
+    member = result.members[0][0]
+    constants = torch.tensor(member.constants, dtype=torch.float64, requires_grad=True)
+    program = compile_expression(member, 0)
+    loss = ((program(torch.tensor(x[0]), constants) - torch.tensor(y[0, :, 0])) ** 2).mean()
+    (gradient,) = torch.autograd.grad(loss, constants)
+    assert gradient.abs().max() < 1e-5  # least squares on all 300 rows, not on the 50 the search saw
 
 
 def test_the_progress_bar_counts_the_fits(capsys):

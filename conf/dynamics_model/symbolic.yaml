@@ -24,9 +24,9 @@ dynamics_model:
   act_names: ${oc.select:overrides.act_names,null}
   env: ${oc.select:overrides.env,null}
   output_clip_margin: 10.0
-  # Wall-clock seconds one training round (all members and outputs) may take; each fit's
-  # max_time comes from what is left of it. A safety net far above a normal round (about 15 s for
-  # CartPole at 200 transitions); null for no limit.
+  # Wall-clock seconds one training round (all members and outputs) may take; each fit's max_time
+  # comes from it (serial: what is left shared among the fits left; parallel: a fixed share). A
+  # safety net far above a normal round (about 20 s for CartPole at 200 transitions); null: none.
   fit_time_limit: ${oc.select:overrides.symbolic_fit_time_limit,900}
   # How each member's expression is chosen from the search's Pareto front, on its out-of-bag rows:
   # one_se (the smallest within one standard error of the best held-out error), best, bic or mdl.
@@ -55,11 +55,11 @@ dynamics_model:
   # steps (as the planner uses the model); 1 fits one-step errors only.
   multistep_horizon: ${oc.select:overrides.symbolic_multistep_horizon,1}
   multistep_iterations: ${oc.select:overrides.symbolic_multistep_iterations,50}
-  # What MBRL-lib's wrapper does to the inputs: the model refuses normalised inputs (it standardises
-  # itself) and names processed observations u_0, u_1, ... in its equations.
   # The planner's no-grad CPU calls as one compiled C function per round (compiled), or traced
   # torch graphs only (torch); compiled falls back to torch where no C compiler is found.
   evaluator: compiled
+  # What MBRL-lib's wrapper does to the inputs: the model refuses normalised inputs (it standardises
+  # itself) and names processed observations u_0, u_1, ... in its equations.
   normalized_inputs: ${algorithm.normalize}
   obs_process_fn: ${oc.select:overrides.obs_process_fn,null}
 

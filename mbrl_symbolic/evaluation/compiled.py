@@ -52,16 +52,19 @@ static inline double aq(double a, double b) { return a / sqrt(1.0 + b * b); }
 # counting sort), so that each member's loop runs without a branch on the member.
 _FUNCTION = """
 {members}
-int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int64_t *members, const double *c,
-                      const double *low, const double *high, const double *fallback, T *out) {{
+int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int64_t *members, int64_t n_routes,
+                      const double *c, const double *low, const double *high, const double *fallback, T *out) {{
     int64_t bad = 0, start[{n_members} + 1] = {{0}}, fill[{n_members}];
+    if (n_routes < 1 || n_routes > {n_members}) return -2;
+    for (int64_t i = 0; i < n; i++) if (positions[i] < 0 || positions[i] >= n_routes) return -2;
+    for (int k = 0; k < n_routes; k++) if (members[k] < 0 || members[k] >= {n_members}) return -2;
     int64_t *order = malloc(sizeof(int64_t) * (n > 0 ? n : 1));
     if (order == NULL) return -1;
     for (int64_t i = 0; i < n; i++) start[positions[i] + 1]++;
     for (int k = 0; k < {n_members}; k++) {{ start[k + 1] += start[k]; fill[k] = start[k]; }}
     for (int64_t i = 0; i < n; i++) order[fill[positions[i]]++] = i;
     double y[{n_out}];
-    for (int k = 0; k < {n_members}; k++) {{
+    for (int k = 0; k < n_routes; k++) {{
         for (int64_t j = start[k]; j < start[k + 1]; j++) {{
             int64_t i = order[j];
             switch (members[k]) {{
@@ -160,7 +163,8 @@ def build(source: str) -> ctypes.CDLL:
     for name in ("routed_f32", "routed_f64"):
         fn = getattr(lib, name)
         fn.restype = ctypes.c_int64
-        fn.argtypes = [ctypes.c_void_p, ctypes.c_int64] + [ctypes.c_void_p] * 7
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64] + \
+            [ctypes.c_void_p] * 5
     return lib
 
 
@@ -213,8 +217,10 @@ class CompiledEvaluator(Evaluator):
             low, high, fallback = guard.output_low, guard.output_high, guard.output_fallback
         out = torch.empty(x.shape[0], self.n_outputs, dtype=x.dtype)
         fn = lib.routed_f32 if x.dtype == torch.float32 else lib.routed_f64
-        bad = fn(x.data_ptr(), x.shape[0], positions.data_ptr(), elites.data_ptr(), c.data_ptr(), low.data_ptr(),
-                 high.data_ptr(), fallback.data_ptr(), out.data_ptr())
+        bad = fn(x.data_ptr(), x.shape[0], positions.data_ptr(), elites.data_ptr(), len(key), c.data_ptr(),
+                 low.data_ptr(), high.data_ptr(), fallback.data_ptr(), out.data_ptr())
+        if bad == -2:
+            raise ValueError(f"positions must lie in [0, {len(key)}) and members in [0, {len(self.members)})")
         if bad < 0:
             raise MemoryError("the compiled planner path could not allocate its row order")
         if guard is not None:

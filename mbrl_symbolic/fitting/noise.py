@@ -8,7 +8,7 @@ heteroscedastic one only where it predicts held-out residuals better (lower Gaus
 log-likelihood on the other half of the rows).
 """
 import math
-from typing import Callable, Optional, Tuple
+from typing import Callable, Tuple
 
 import numpy as np
 
@@ -39,7 +39,7 @@ def fit_noise(kind: str, x: np.ndarray, residuals: np.ndarray, search: Search, v
             residuals give a finite log-variance.
     """
     n_inputs = x.shape[1]
-    squared = residuals**2 + floor
+    squared = np.minimum(residuals**2, 1e300) + floor
     constant = Expression.constant(math.log(float(np.mean(squared))), n_inputs)
     if kind == "constant" or len(residuals) < 8:
         return constant
@@ -49,10 +49,8 @@ def fit_noise(kind: str, x: np.ndarray, residuals: np.ndarray, search: Search, v
     if kind == "heteroscedastic":
         return varying
     half = math.log(float(np.mean(squared[a])))
-    varying_nll = gaussian_nll(residuals[b], _bounded(values(varying, x[b]), floor))
+    predicted = values(varying, x[b])
+    # A non-finite log-variance counts as the floor: a heavy penalty, so such a model loses.
+    predicted = np.clip(np.where(np.isfinite(predicted), predicted, math.log(floor)), math.log(floor), 700.0)
+    varying_nll = gaussian_nll(residuals[b], predicted)
     return varying if varying_nll < gaussian_nll(residuals[b], np.full(len(b), half)) else constant
-
-
-def _bounded(logvar: np.ndarray, floor: float, ceiling: Optional[float] = None) -> np.ndarray:
-    logvar = np.where(np.isfinite(logvar), logvar, math.log(floor) if ceiling is None else ceiling)
-    return np.clip(logvar, math.log(floor), 700.0)

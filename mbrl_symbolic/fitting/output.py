@@ -96,18 +96,22 @@ def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state
                previous: Optional[Tuple[Expression, float]] = None, output: int = 0) -> OutputFit:
     """:func:`fit_mean`, then, for a probabilistic model, the noise model of its residuals on the
     held-out rows (the training rows when there are fewer than 2)."""
+    begin = time.perf_counter()
     fit = fit_mean(x, t, settings, random_state, max_time, held_out, previous, output)
     if settings.noise_model is not None:
         rows = held_out if held_out is not None and len(held_out[1]) >= 2 else (x, t)
         residuals = rows[1] - _values(fit.expression, rows[0])
+        finite = np.isfinite(residuals)  # the guard replaces non-finite predictions; they say nothing of noise
+        if not finite.any():
+            rows, residuals, finite = (x, t), t - _values(fit.expression, x), np.isfinite(t - _values(fit.expression, x))
         noise_settings = FitSettings(settings.noise_regressor or settings.regressor, settings.selection)
+        left = None if max_time is None else max(0, int(max_time - (time.perf_counter() - begin)))
 
         def search(xa: np.ndarray, za: np.ndarray, val: Rows) -> Expression:
-            return fit_mean(xa, za, noise_settings, random_state, max_time, val).expression
+            return fit_mean(xa, za, noise_settings, random_state, left, val).expression
 
         floor = 1e-12 * max(float(np.var(t)), 1e-300)
-        fit.logvar = fit_noise(settings.noise_model, rows[0], np.nan_to_num(residuals, nan=0.0, posinf=0.0,
-                                                                            neginf=0.0), search, _values, floor)
+        fit.logvar = fit_noise(settings.noise_model, rows[0][finite], residuals[finite], search, _values, floor)
     return fit
 
 
@@ -164,10 +168,14 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
 
     front = [FrontEntry(raw(e.expression), 0, e.error * t_std**2, e.se * t_std**2, e.criteria)
              for e in getattr(estimator, "front_", [])]
-    for seed_expression in settings.seeds[output] if output < len(settings.seeds) else ():
-        candidate = refit_constants(seed_expression, x_s, t_s)
-        errors = (_values(candidate, val[0]) - val[1]) ** 2 if val is not None else None
-        front.append(FrontEntry.scored(candidate, 0, errors) if errors is not None else FrontEntry(candidate, 0))
+    seeds = settings.seeds[output] if output < len(settings.seeds) else ()
+    if seeds and not front:  # a regressor without candidates: its own result is one
+        front = [FrontEntry(raw(fitted_expression(estimator)), 0)]
+    for seed_expression in seeds:
+        front.append(FrontEntry(refit_constants(seed_expression, x_s, t_s), 0))
+    if seeds and val is not None:  # score them all alike on the held-out rows
+        front = [FrontEntry.scored(e.expression, 0, (_values(e.expression, val[0]) - val[1]) ** 2, e.criteria)
+                 if math.isnan(e.error) else e for e in front]
     if front:
         for entry in front:
             entry.size = size(entry.expression)

@@ -24,7 +24,7 @@ from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.regressors import FrontEntry
 
 from . import multistep
-from .output import FitSettings, OutputFit, Rows, fit_output, mse
+from .output import FitSettings, OutputFit, Rows, fit_output
 
 Previous = Tuple[List[List[Expression]], List[List[float]]]
 
@@ -132,7 +132,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         finite_data.append((x[finite], y[finite]))
     held_out = out_of_bag(finite_data)
     n_fits = n_members * n_outputs
-    share = None if time_limit is None else max(0, math.floor(time_limit * backend.n_jobs / n_fits))
+    share = None if time_limit is None else max(0, math.floor(min(time_limit, time_limit * backend.n_jobs / n_fits)))
 
     def job(m: int, o: int) -> Job:
         (x, y), (x_val, y_val) = finite_data[m], held_out[m]
@@ -161,12 +161,14 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         union = np.unique(np.concatenate([np.concatenate(d, axis=1) for d in finite_data]), axis=0)
         width = finite_data[0][0].shape[1]
         data = multistep.windows(union[:, :width], union[:, width:], settings.delta, settings.multistep_horizon,
-                                 settings.multistep_windows)
-        for m, row in enumerate(fits):
-            tuned = multistep.fine_tune([f.expression for f in row], data, settings.delta, settings.multistep_iterations)
-            for o, (fit, expr) in enumerate(zip(row, tuned)):
-                if expr is not fit.expression:
-                    fit.expression, fit.error = expr, mse(expr, (held_out[m][0], held_out[m][1][:, o]))
+                                 settings.multistep_windows, seed)
+        frozen = [o < len(settings.known) and settings.known[o] is not None and not settings.refit_known
+                  for o in range(len(settings.delta))]
+        for row in fits:
+            # The held-out error stays the one-step error of the search (reuse compares one-step fits).
+            for fit, expr in zip(row, multistep.fine_tune([f.expression for f in row], data, settings.delta,
+                                                          settings.multistep_iterations, frozen)):
+                fit.expression = expr
         log.info("multi-step constants: %d windows of %d steps, %.1f s", len(data[0]), settings.multistep_horizon,
                  time.perf_counter() - start_tuning)
     wall = time.perf_counter() - start

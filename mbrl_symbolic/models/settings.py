@@ -29,6 +29,10 @@ def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size:
             raise ConfigError(f"dynamics_model.{key} must be a number >= 0 or null, got {value!r}.")
     if search_rows is not None:
         check_int("dynamics_model.search_rows", search_rows, 2)
+    if check_int("dynamics_model.multistep_horizon", multistep_horizon, 1) > 1 and variables.inputs[:len(
+            variables.observations)] != variables.observations:
+        raise ConfigError("dynamics_model.multistep_horizon > 1 rolls the observation forward, but with an "
+                          "obs_process_fn the model's inputs are processed features: use multistep_horizon=1.")
     known: List[List[Expression]] = target_expressions(
         "known_equations", {k: [v] for k, v in (known_equations or {}).items()}, variables, in_size)
     seeds = target_expressions("seed_equations", seed_equations or {}, variables, in_size)

@@ -435,6 +435,9 @@ class SymbolicEnsemble(Ensemble):
 
     def set_extra_state(self, state: Dict[str, Any]):
         parsed = persistence.from_document(state, self.in_size, self.out_size, self.num_members)
+        if (self._noise is not None) != bool(parsed.logvars):  # checked before anything changes
+            raise ModelFileError("the file's noise model (logvars) does not fit this model: a probabilistic model "
+                                 "needs one, a deterministic one must have none")
         self._set_expressions(parsed.members)
         self.elite_models = parsed.elite_models
         for name in ("output_low", "output_high", "output_fallback"):
@@ -442,8 +445,6 @@ class SymbolicEnsemble(Ensemble):
         self.fit_rounds, self._fingerprint, self._pending = parsed.fit_rounds, parsed.fingerprint, []
         self.fronts, self.errors = parsed.fronts, parsed.errors
         if self._noise is not None:
-            if not parsed.logvars:
-                raise ModelFileError("this probabilistic model's file has no noise model (logvars)")
             self._noise = LogVariance(parsed.logvars, self.device)
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):

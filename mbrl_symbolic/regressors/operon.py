@@ -73,7 +73,7 @@ class OperonRegressor:
 
     def check_params(self) -> None:
         """Raises :class:`ConfigError` for unknown symbols or keys and for budgets that cannot work."""
-        symbols = [s.strip() for s in str(self.operon.get("allowed_symbols", "")).split(",")]
+        symbols = [s.strip() for s in str(self.operon.get("allowed_symbols", "")).split(",") if s.strip()]
         unknown = [s for s in symbols if s not in SYMBOLS]
         if unknown:
             raise ConfigError(
@@ -119,7 +119,7 @@ class OperonRegressor:
         piece = max(1, math.ceil(budget / self.chunks))
         search = pyoperon.sklearn.SymbolicRegressor(**self.operon, max_evaluations=piece, warm_start=True)
         start, limit, spent, pieces, stale = time.perf_counter(), budget, 0, 0, 0
-        best_error, choice = math.inf, None
+        best_error, kept = math.inf, None
         while spent < limit:
             if self.max_time is not None:
                 left = self.max_time - (time.perf_counter() - start)
@@ -132,19 +132,22 @@ class OperonRegressor:
             spent, pieces = spent + piece, pieces + 1
             front, trees = self._front(search, eval_set if held_out else None)
             chosen = select_from_front(front, "best" if held_out else "bic")
-            choice, self.model_ = front[chosen], trees[chosen]
             if not held_out:
+                kept = (front, trees, chosen)
                 continue
-            error = choice.error / max(float(np.var(eval_set[1])), 1e-300)
+            error = front[chosen].error / max(float(np.var(eval_set[1])), 1e-300)
             stale = 0 if error < best_error * 0.99 else stale + 1
+            if error <= best_error:  # the front of the best piece is the result, not the last one's
+                kept = (front, trees, chosen)
             best_error = min(best_error, error)
             poor = 1 - best_error < self.retry_r2
             if best_error <= 1e-14 or (stale >= self.patience and not poor):
                 break
             if poor and spent >= limit == budget:  # a poor fit searches on, up to retry_factor x the budget
                 limit = int(budget * self.retry_factor)
-        self._search = search
-        self.expression_ = choice.expression
+        front, trees, chosen = kept
+        self._search, self.model_ = search, trees[chosen]
+        self.expression_ = front[chosen].expression
         self.front_ = sorted(front, key=lambda e: (e.size, e.error))
         self.stats_ = {"evaluations": spent, "pieces": pieces, "budget": budget,
                        "heldout_nmse": best_error if held_out else None, "seconds": time.perf_counter() - start}
