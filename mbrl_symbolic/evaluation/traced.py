@@ -117,7 +117,9 @@ def _var_fn(j: int) -> Program:
 
 
 def _const_fn(k: int) -> Program:
-    return lambda x, c: c[k].expand(x.shape[0])
+    # c of shape (n_constants, *batch) evaluates a batch of constant vectors at once (output
+    # (*batch, B)): the least-squares Jacobian's shifted constants in one pass. Decided at trace time.
+    return lambda x, c: c[k].expand(x.shape[0]) if c.dim() == 1 else c[k].unsqueeze(-1).expand(*c.shape[1:], x.shape[0])
 
 
 def _unary_fn(fn, a: Program) -> Program:
