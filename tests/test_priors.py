@@ -132,3 +132,32 @@ def test_rollout_windows_follow_the_trajectories_and_fine_tuning_fixes_what_roll
     wrong = Expression((("add",), ("mul",), ("const", -0.3), ("var", 0), ("mul",), ("const", 0.05), ("var", 1)), 2)
     tuned = fine_tune([wrong], (start, actions, targets), [True], iterations=100)[0]
     np.testing.assert_allclose(tuned.constants, [-0.1, 0.1], atol=1e-6)
+
+
+def test_rollout_constants_are_kept_only_where_the_out_of_bag_one_step_error_holds(monkeypatch):
+    import omegaconf
+    from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round, multistep
+
+    rng = np.random.default_rng(1)
+    s, rows = np.zeros(1), []
+    for _ in range(80):  # one trajectory of s' = 0.9 s + 0.1 a, rows in two members' bootstraps
+        a = rng.uniform(-1, 1, 1)
+        rows.append((np.concatenate([s, a]), 0.9 * s + 0.1 * a - s))
+        s = 0.9 * s + 0.1 * a
+    x, y = (np.array(v) for v in zip(*rows))
+    data = [canonical_rows(x[i], y[i]) for i in (rng.integers(0, 80, 80) for _ in range(2))]
+    regressor = omegaconf.OmegaConf.create({"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 1,
+                                            "n_frequencies": 0, "threshold": 0.0})
+    one_step = fit_round(data, FitSettings(regressor, delta=(True,)), seed=0, round_index=0)
+    tuning = FitSettings(regressor, delta=(True,), multistep_horizon=5)
+    honest = fit_round(data, tuning, seed=0, round_index=0)  # the exact law: tuning keeps it to round-off
+    for a, b in zip(honest.members, one_step.members):
+        np.testing.assert_allclose(a[0].constants, b[0].constants, atol=1e-6)
+
+    def overfit(outputs, *args, **kwargs):  # constants that serve no row
+        return [e.with_constants([3.0 * c + 0.1 for c in e.constants]) for e in outputs]
+
+    monkeypatch.setattr(multistep, "fine_tune", overfit)
+    guarded = fit_round(data, tuning, seed=0, round_index=0)
+    assert [[e.to_json() for e in row] for row in guarded.members] == \
+        [[e.to_json() for e in row] for row in one_step.members]

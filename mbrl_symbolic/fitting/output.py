@@ -46,7 +46,9 @@ class FitSettings:
         seeds: per output, expressions the user suggests: their refitted forms join the
             search's candidates before one is chosen.
         multistep_horizon: with more than 1, each member's constants are then fine-tuned on
-            open-loop rollouts of this many steps (:mod:`mbrl_symbolic.fitting.multistep`).
+            open-loop rollouts of this many steps along its own rows
+            (:mod:`mbrl_symbolic.fitting.multistep`), and kept unless an output's out-of-bag
+            one-step error more than doubles.
         multistep_iterations, multistep_windows: that fine-tuning's L-BFGS iterations and the
             most rollout windows it uses, which bound its cost.
         delta: per observation output, whether it is a change of the observation (rollouts

@@ -24,7 +24,7 @@ from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.regressors import FrontEntry
 
 from . import multistep
-from .output import FitSettings, OutputFit, Rows, fit_output
+from .output import FitSettings, OutputFit, Rows, fit_output, mse
 
 Previous = Tuple[List[List[Expression]], List[List[float]]]
 
@@ -157,20 +157,33 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
     fits: List[List[OutputFit]] = [results[m * n_outputs:(m + 1) * n_outputs] for m in range(n_members)]
     all_y = np.concatenate([y for _, y in finite_data])
     if settings.multistep_horizon > 1:
-        start_tuning = time.perf_counter()
-        union = np.unique(np.concatenate([np.concatenate(d, axis=1) for d in finite_data]), axis=0)
-        width = finite_data[0][0].shape[1]
-        data = multistep.windows(union[:, :width], union[:, width:], settings.delta, settings.multistep_horizon,
-                                 settings.multistep_windows, seed)
+        start_tuning, n_windows, kept = time.perf_counter(), 0, 0
         frozen = [o < len(settings.known) and settings.known[o] is not None and not settings.refit_known
                   for o in range(len(settings.delta))]
-        for row in fits:
-            # The held-out error stays the one-step error of the search (reuse compares one-step fits).
-            for fit, expr in zip(row, multistep.fine_tune([f.expression for f in row], data, settings.delta,
-                                                          settings.multistep_iterations, frozen)):
-                fit.expression = expr
-        log.info("multi-step constants: %d windows of %d steps, %.1f s", len(data[0]), settings.multistep_horizon,
-                 time.perf_counter() - start_tuning)
+        for m, row in enumerate(fits):
+            # Each member is tuned on windows of its own rows and checked on its out-of-bag rows: a
+            # handful of windows can pull constants that serve them and nothing else.
+            own = np.unique(np.concatenate(finite_data[m], axis=1), axis=0)
+            width = finite_data[m][0].shape[1]
+            windows = multistep.windows(own[:, :width], own[:, width:], settings.delta, settings.multistep_horizon,
+                                        settings.multistep_windows, fit_seed(seed, m, n_outputs, round_index))
+            n_windows += len(windows[0])
+            tuned = multistep.fine_tune([f.expression for f in row], windows, settings.delta,
+                                        settings.multistep_iterations, frozen)
+            x_val, y_val = held_out[m]
+
+            def worse(o: int, fit: OutputFit, expr: Expression) -> bool:
+                if expr is fit.expression or not len(y_val) or not math.isfinite(fit.error):
+                    return False
+                return not mse(expr, (x_val, y_val[:, o])) <= 2 * fit.error + 1e-12 * float(np.var(y_val[:, o]))
+
+            if not any(worse(o, f, e) for o, (f, e) in enumerate(zip(row, tuned))):
+                kept += any(e is not f.expression for f, e in zip(row, tuned))
+                # The held-out error stays the one-step error of the search (reuse compares one-step fits).
+                for fit, expr in zip(row, tuned):
+                    fit.expression = expr
+        log.info("multi-step constants: %d windows of %d steps, kept for %d of %d members, %.1f s", n_windows,
+                 settings.multistep_horizon, kept, n_members, time.perf_counter() - start_tuning)
     wall = time.perf_counter() - start
     time_bound = sum(f.time_bound for row in fits for f in row)
     if dropped:
