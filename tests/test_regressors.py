@@ -87,11 +87,24 @@ def test_the_search_stops_when_held_out_rows_stop_improving_and_goes_on_when_the
     est = _operon(max_evaluations=24_000, chunks=8).fit(X[:80], exact[:80], eval_set=(X[80:], exact[80:]))
     assert est.stats_["pieces"] < 8 and est.stats_["heldout_nmse"] < 1e-12  # exact early: stopped
     noisy = exact + rng.normal(0, 0.3, 120)  # R2 can never pass 0.999: the budget is extended
-    est = _operon(max_evaluations=6000, chunks=2, patience=100, retry_r2=0.999, retry_factor=2).fit(
+    est = _operon(max_evaluations=6000, chunks=2, patience=100, retry_r2=0.999, retry_factor=2, generations=1000).fit(
         X[:80], noisy[:80], eval_set=(X[80:], noisy[80:]))
-    assert est.stats_["evaluations"] == 12_000 and est.stats_["pieces"] == 4
+    # whole generations: the extended budget of 12,000 evaluations, to within about one generation
+    assert 12_000 <= est.stats_["evaluations"] < 13_000 and est.stats_["pieces"] >= 4
     assert [e.size for e in est.front_] == sorted(e.size for e in est.front_)
     assert all(np.isfinite(e.error) and np.isfinite(e.se) for e in est.front_)
+
+
+def test_the_same_seed_gives_the_same_front_with_any_thread_count():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, (85, 5))
+    y = np.sin(X[:, 2]) * X[:, 4] + 0.3 * X[:, 1] * X[:, 3]
+    fronts = []
+    for threads in (1, 2, 2, 2):  # pieces of whole generations: thread timing cannot move a stop
+        est = _operon(max_evaluations=100_000, chunks=4, generations=1000, population_size=300, optimizer_iterations=5,
+                      max_length=40, n_threads=threads).fit(X[:60], y[:60], eval_set=(X[60:], y[60:]))
+        fronts.append([(e.expression.to_json(), e.error) for e in est.front_])
+    assert all(f == fronts[0] for f in fronts)
 
 
 def _entry(size, error, se=0.0, bic=0.0):

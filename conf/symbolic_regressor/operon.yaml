@@ -8,6 +8,8 @@ _target_: mbrl_symbolic.regressors.OperonRegressor
 allowed_symbols: ${oc.select:overrides.symbolic_allowed_symbols,'add,sub,mul,aq,constant,variable,sin,cos'}
 objectives: ${oc.select:overrides.symbolic_objectives,[r2,length]}
 population_size: ${oc.select:overrides.symbolic_population_size,1000}
+# The most generations of one fit, all pieces together; pieces are whole generations, so a seed gives
+# the same equations with any n_threads.
 generations: ${oc.select:overrides.symbolic_generations,1000}
 # The budget of one fit in row evaluations: evaluations = row_evaluations / (rows + 140), at most
 # max_evaluations, searched in `chunks` pieces and stopped after `patience` pieces without held-out

@@ -53,6 +53,9 @@ class OperonRegressor:
         retry_r2 (float): held-out R2 below which a fit is not stopped early and may be extended.
         retry_factor (float): the most the budget is extended by, as a factor.
         max_time (int, optional): seconds for the whole fit.
+        generations (int, in ``operon``): the most generations of the whole fit, all pieces
+            together. Pieces are whole generations (sized from Operon's evaluation counts), so the
+            same ``random_state`` gives the same result with any ``n_threads``.
         random_state (int, optional): seeds the search.
         **operon: any other ``pyoperon.sklearn.SymbolicRegressor`` parameter (``allowed_symbols``,
             ``population_size``, ``objectives``, ``max_length``, ``optimizer_iterations``,
@@ -117,19 +120,30 @@ class OperonRegressor:
         held_out = eval_set is not None and len(eval_set[1]) >= 3  # fewer rows say nothing about a fit
         budget = self.budget(len(X))
         piece = max(1, math.ceil(budget / self.chunks))
-        search = pyoperon.sklearn.SymbolicRegressor(**self.operon, max_evaluations=piece, warm_start=True)
+        # Pieces are whole generations: a warm-started search stopped at an evaluation count with
+        # several threads ends mid-generation at a timing-dependent point, so the same seed would
+        # give other equations. Evaluations are counted from Operon's statistics afterwards.
+        operon = {k: v for k, v in self.operon.items() if k != "generations"}
+        search = pyoperon.sklearn.SymbolicRegressor(**operon, max_evaluations=2**53, warm_start=True)
+        population, iterations = search.population_size, search.optimizer_iterations
+        generations_left = self.operon.get("generations", search.generations)
+        per_generation = population * (4 + iterations if iterations else 1)  # measured from the first piece on
         start, limit, spent, pieces, stale = time.perf_counter(), budget, 0, 0, 0
         best_error, kept = math.inf, None
-        while spent < limit:
+        while spent < limit and generations_left > 0:
             if self.max_time is not None:
                 left = self.max_time - (time.perf_counter() - start)
                 if pieces and left < 1:
                     break
                 search.set_params(max_time=max(1, int(left)))
             seed = None if self.random_state is None else (self.random_state + pieces) % 2**63
-            search.set_params(random_state=seed)
+            generations = max(1, min(generations_left, round(min(piece, limit - spent) / per_generation)))
+            search.set_params(random_state=seed, generations=generations)
             search.fit(X, y)
-            spent, pieces = spent + piece, pieces + 1
+            stats = search.stats_
+            used = stats["generations"] * population + stats["residual_evaluations"] + stats["jacobian_evaluations"]
+            spent, pieces, generations_left = spent + used, pieces + 1, generations_left - generations
+            per_generation = max(1.0, used / max(1, stats["generations"]))
             front, trees = self._front(search, eval_set if held_out else None)
             chosen = select_from_front(front, "best" if held_out else "bic")
             if not held_out:
