@@ -155,6 +155,17 @@ def test_each_row_comes_from_its_member(method):
     torch.testing.assert_close(out, expected)
 
 
+def test_fixed_model_refuses_indices_beyond_the_elites():
+    ens = _constant_members(SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON,
+                                             ensemble_size=4, propagation_method="fixed_model"), [1, 3])
+    with pytest.raises(ValueError, match=r"propagation_indices must lie in \[0, 2\)"):
+        ens.forward(torch.randn(40, 2), propagation_indices=torch.full((40,), 2))
+    with pytest.raises(ValueError, match="propagation_indices must be integers"):
+        ens.forward(torch.randn(40, 2), propagation_indices=torch.zeros(40))
+    rows = ens.forward(torch.randn(40, 2), propagation_indices=torch.full((40,), 1))[0]
+    assert torch.equal(rows, torch.tensor([30.0, 31.0]).expand(40, 2))  # position 1: member 3
+
+
 def test_forward_shapes(trained):
     ens = trained.model
     ens.set_propagation_method(None)
