@@ -91,6 +91,10 @@ def test_the_search_stops_when_held_out_rows_stop_improving_and_goes_on_when_the
         X[:80], noisy[:80], eval_set=(X[80:], noisy[80:]))
     # whole generations: the extended budget of 12,000 evaluations, to within about one generation
     assert 12_000 <= est.stats_["evaluations"] < 13_000 and est.stats_["pieces"] >= 4
+    # with patience, a poor fit goes on past its budget only while it improves: noise stays noise
+    stopped = _operon(max_evaluations=6000, chunks=2, patience=1, retry_r2=0.999, retry_factor=4,
+                      generations=1000).fit(X[:80], noisy[:80], eval_set=(X[80:], noisy[80:]))
+    assert 6000 <= stopped.stats_["evaluations"] < 20_000 and stopped.stats_["pieces"] < 8
     assert [e.size for e in est.front_] == sorted(e.size for e in est.front_)
     assert all(np.isfinite(e.error) and np.isfinite(e.se) for e in est.front_)
 

@@ -13,7 +13,8 @@ population_size: ${oc.select:overrides.symbolic_population_size,1000}
 generations: ${oc.select:overrides.symbolic_generations,1000}
 # The budget of one fit in row evaluations: evaluations = row_evaluations / (rows + 140), at most
 # max_evaluations, searched in `chunks` pieces and stopped after `patience` pieces without held-out
-# improvement; a fit whose held-out R2 stays below retry_r2 may go on to retry_factor x the budget.
+# improvement; a fit whose held-out R2 stays below retry_r2 runs its budget and then goes on while it
+# improves, up to retry_factor x the budget.
 row_evaluations: ${oc.select:overrides.symbolic_row_evaluations,2e8}
 max_evaluations: ${oc.select:overrides.symbolic_max_evaluations,1000000}
 chunks: ${oc.select:overrides.symbolic_chunks,8}

@@ -34,8 +34,9 @@ class OperonRegressor:
     runs its whole budget). The search stops when ``patience`` pieces
     in a row improved the front's lowest held-out error by less than 1 % while its held-out R2 is
     at least ``retry_r2``, when that error is zero to round-off, or when the budget is spent. A
-    fit whose held-out R2 is below ``retry_r2`` is not stopped early: it searches on, up to
-    ``retry_factor`` times the budget. ``max_time`` bounds the whole fit.
+    fit whose held-out R2 is below ``retry_r2`` is not stopped early: it runs its budget and then
+    searches on while it improves (``patience``), up to ``retry_factor`` times the budget.
+    ``max_time`` bounds the whole fit.
 
     After :meth:`fit`: ``front_`` (every front expression over the columns of ``X`` with its
     held-out squared errors and Operon's BIC and MDL, smallest first), ``expression_`` (the one
@@ -155,7 +156,9 @@ class OperonRegressor:
                 kept = (front, trees, chosen)
             best_error = min(best_error, error)
             poor = 1 - best_error < self.retry_r2
-            if best_error <= 1e-14 or (stale >= self.patience and not poor):
+            # A poor fit runs its whole budget, and beyond it only while it improves: on noisy
+            # data the held-out R2 stays below retry_r2 whatever the search does.
+            if best_error <= 1e-14 or (stale >= self.patience and (not poor or spent > budget)):
                 break
             if poor and spent >= limit == budget:  # a poor fit searches on, up to retry_factor x the budget
                 limit = int(budget * self.retry_factor)
