@@ -112,12 +112,15 @@ def test_model_selection_applies_every_rule_to_the_same_fronts(tmp_path):
 
 
 def test_poles_compares_the_operator_sets(tmp_path):
-    run_script("poles.py", ["--envs", "pets_cartpole", "--variants", "aq", "div+rejection", "--seeds", "0", "--n", "40",
-                            "--n-test", "100", "--box-points", "500", "--out", str(tmp_path), "--overrides", *TINY],
-               tmp_path)
+    # InvertedPendulum pays a constant reward: its scores must come from the outputs that vary
+    run_script("poles.py", ["--envs", "pets_cartpole", "pets_inv_pendulum", "--variants", "aq", "div+rejection",
+                            "--seeds", "0", "--n", "40", "--n-test", "100", "--box-points", "500", "--out", str(tmp_path),
+                            "--overrides", *TINY], tmp_path)
     table = rows(tmp_path / "poles.csv")
-    assert [r["variant"] for r in table] == ["aq", "div+rejection"]
-    assert all(0 <= float(r["guarded_share"]) <= 1 and float(r["max_over_range"]) > 0 for r in table)
+    assert [(r["env"], r["variant"]) for r in table] == [(e, v) for e in ("pets_cartpole", "pets_inv_pendulum")
+                                                       for v in ("aq", "div+rejection")]
+    assert all(0 <= float(r["guarded_share"]) <= 1 and 0 < float(r["max_over_range"]) < np.inf
+               and 0 <= float(r["worst_output_nmse"]) < np.inf for r in table)
 
 
 def test_open_loop_scores_both_fits(tmp_path):
