@@ -132,6 +132,25 @@ def test_open_loop_scores_both_fits(tmp_path):
     assert all(int(r["windows"]) > 0 and float(r["open_loop_nmse"]) >= 0 for r in table)
 
 
+def test_joint_limit_lists_episode_ends_and_scores_both_operator_sets(tmp_path):
+    # A stock PETS run's folder is the input: its replay buffer holds short random episodes
+    pets = subprocess.run(
+        [sys.executable, "-m", "mbrl_symbolic", f"root_dir={tmp_path}", "device=cpu", "overrides=pets_inv_pendulum",
+         "algorithm.initial_exploration_steps=40", "+algorithm.dataset_size=100", "overrides.num_steps=2",
+         "overrides.planning_horizon=3",
+         *TINY, *TINY_CEM], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert pets.returncode == 0, pets.stdout[-3000:] + pets.stderr[-3000:]
+    run_dir = next(tmp_path.rglob("replay_buffer.npz")).parent
+    run_script("joint_limit.py", ["--run-dir", str(run_dir), "--n-test", "20", "--out", str(tmp_path / "out"),
+                                  "--overrides", *TINY], tmp_path)
+    ends = rows(tmp_path / "out" / "joint_limit_ends.csv")
+    assert ends and all(abs(float(r["theta"])) > 0.2 for r in ends)  # random episodes end by the pole's angle
+    table = rows(tmp_path / "out" / "joint_limit.csv")
+    assert len(table) == 2 * 5 * 4  # operator sets x cart-position bands x observations
+    assert {r["symbols"] for r in table} == {"default", "default+fmin,fmax"}
+    assert all(0 <= float(r["nmse"]) < np.inf for r in table)
+
+
 def test_noise_scores_calibration_and_runs_pets(tmp_path):
     run_script("noise.py", ["--parts", "nll", "pets", "--sigmas", "0.01", "--sizes", "40", "--seeds", "0",
                             "--n-test", "200", "--pets-random", "10", "--pets-steps", "6", "--out", str(tmp_path), "--overrides", *TINY,
