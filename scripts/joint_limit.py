@@ -19,7 +19,6 @@ and a summary.
 import argparse
 import csv
 import pathlib
-import time
 
 import numpy as np
 import omegaconf
@@ -47,7 +46,7 @@ def parse_args() -> argparse.Namespace:
     return parser.parse_args()
 
 
-def test_transitions(env, box_low: np.ndarray, box_high: np.ndarray, band, n: int, rng) -> tuple:
+def mujoco_transitions(env, box_low: np.ndarray, box_high: np.ndarray, band, n: int, rng) -> tuple:
     """``n`` (state, force) inputs with the cart in ``band`` and MuJoCo's observation changes."""
     inputs, changes = [], []
     for k in range(n):
@@ -94,7 +93,7 @@ def main() -> None:
         train_s = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer)
         rng = np.random.default_rng(0)
         for band in BANDS:
-            inputs, changes = test_transitions(env, box_low, box_high, band, args.n_test, rng)
+            inputs, changes = mujoco_transitions(env, box_low, box_high, band, args.n_test, rng)
             with torch.no_grad():
                 predicted = model.model.forward(torch.as_tensor(inputs, dtype=torch.float32),
                                                 use_propagation=False)[0].numpy()[..., :len(OBS)]
@@ -117,7 +116,7 @@ def main() -> None:
             table.append([f"`{label}`", f"[{band[0]}, {band[1]}]", *(f"{c['nmse']:.1e}" for c in cells),
                           cells[0]["train_s"]])
     (args.out / "joint_limit_summary.md").write_text(_common.markdown_table(header, table))
-    print(f"wrote {args.out}/joint_limit.csv and joint_limit_summary.md ({time.strftime('%H:%M')})")
+    print(f"wrote {args.out}/joint_limit.csv and joint_limit_summary.md")
 
 
 if __name__ == "__main__":
