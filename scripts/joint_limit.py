@@ -26,10 +26,8 @@ import torch
 
 import _common
 
-SYMBOLS = {
-    "default": "add,sub,mul,aq,constant,variable,sin,cos",
-    "default+fmin,fmax": "add,sub,mul,aq,constant,variable,sin,cos,fmin,fmax",
-}
+# The shipped operator set as it is, and with the hinge operators added to it.
+SYMBOLS = {"default": "", "default+fmin,fmax": ",fmin,fmax"}
 BANDS = [(-0.1, 0.1), (0.8, 0.9), (0.9, 0.97), (0.97, 1.0), (0.99, 1.01)]
 OBS = ["x", "theta", "x_dot", "theta_dot"]
 FIELDS = ["symbols", "x_low", "x_high", "output", "nmse", "train_s"]
@@ -83,10 +81,10 @@ def main() -> None:
     print(f"the run's {n_random} random transitions: cart position in [{random_x.min():.2f}, {random_x.max():.2f}]")
 
     box_low, box_high = np.percentile(stored["obs"], 5, axis=0), np.percentile(stored["obs"], 95, axis=0)
-    rows = []
+    rows, table = [], []
     for label in args.symbols:
-        cfg = _common.compose(["overrides=pets_inv_pendulum", "seed=0", "device=cpu",
-                               f"++overrides.symbolic_allowed_symbols='{SYMBOLS[label]}'", *args.overrides])
+        cfg = _common.compose(["overrides=pets_inv_pendulum", "seed=0", "device=cpu", *args.overrides])
+        cfg.dynamics_model.regressor.allowed_symbols += SYMBOLS[label]
         env, _, _, buffer = _common.random_data(cfg, 0, 0, capacity=len(stored["obs"]))
         buffer.load(args.run_dir)
         model = _common.build_model(cfg, env)
@@ -101,6 +99,7 @@ def main() -> None:
             for name, value in zip(OBS, nmse):
                 rows.append({"symbols": label, "x_low": band[0], "x_high": band[1], "output": name,
                              "nmse": float(value), "train_s": round(train_s, 1)})
+            table.append([f"`{label}`", f"[{band[0]}, {band[1]}]", *(f"{v:.1e}" for v in nmse), round(train_s, 1)])
             print(f"{label:20s} x in [{band[0]:+.2f}, {band[1]:+.2f}]: NMSE "
                   + ", ".join(f"{n} {v:.1e}" for n, v in zip(OBS, nmse)) + f" (round {train_s:.0f} s)")
 
@@ -109,12 +108,6 @@ def main() -> None:
         writer.writeheader()
         writer.writerows(rows)
     header = ["symbols", "cart position", *(f"{n} NMSE" for n in OBS), "round s"]
-    table = []
-    for label in args.symbols:
-        for band in BANDS:
-            cells = [r for r in rows if r["symbols"] == label and (r["x_low"], r["x_high"]) == band]
-            table.append([f"`{label}`", f"[{band[0]}, {band[1]}]", *(f"{c['nmse']:.1e}" for c in cells),
-                          cells[0]["train_s"]])
     (args.out / "joint_limit_summary.md").write_text(_common.markdown_table(header, table))
     print(f"wrote {args.out}/joint_limit.csv and joint_limit_summary.md")
 

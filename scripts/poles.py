@@ -62,12 +62,12 @@ def measure(args, env_name: str, variant: str, seed: int) -> dict:
         guarded = ens.guard(raw.clone())
         _, train_target = model._process_batch(data)
         width = (train_target.max(0).values - train_target.min(0).values).double()
-    varies = (width > 0).numpy() & (target.var(dim=0) > 0).numpy()  # e.g. InvertedPendulum's reward is always 1
+    varies = (width > 0) & (target.var(dim=0) > 0)  # e.g. InvertedPendulum's reward is always 1
     return {"env": env_name, "variant": variant, "seed": seed, "train_s": round(train_s, 1),
-            "worst_output_nmse": float(nmse[varies].max()),
+            "worst_output_nmse": float(nmse[varies.numpy()].max()),
             "guarded_share": float((~torch.isclose(raw, guarded, rtol=1e-9, atol=0) | ~torch.isfinite(raw)).double()
                                    .mean()),
-            "max_over_range": float((guarded.abs()[..., torch.from_numpy(varies)] / width[torch.from_numpy(varies)]).max())}
+            "max_over_range": float((guarded.abs()[..., varies] / width[varies]).max())}
 
 
 def main() -> None:
