@@ -49,9 +49,11 @@ assert set(SYMPY_UNARY) == set(UNARY) and set(SYMPY_BINARY) == set(BINARY)
 
 
 def to_sympy(expr: Expression, symbols: Sequence[sympy.Symbol], real: bool = False) -> sympy.Expr:
-    """``expr`` with input ``j`` replaced by ``symbols[j]``. With ``real``, a constant sub-tree
-    whose value is not a finite real number (``acos(2)``, ``1/0``) raises :class:`ExpressionError`,
-    since sympy would go on over the complex numbers where torch gives NaN or inf."""
+    """``expr`` with input ``j`` replaced by ``symbols[j]``. With ``real``, each constant sub-tree
+    is rounded to a double as the evaluators compute it (sympy's exact ``ceil(1e-231**2)`` is 1,
+    a double's is 0), and one whose value is not a finite real double (``acos(2)``, ``1/0``,
+    ``exp(1000)``) raises :class:`ExpressionError`, since sympy would go on over the complex numbers
+    or past the double range where torch gives NaN or inf."""
     stack: List[sympy.Expr] = []
     for node in reversed(expr.nodes):
         op = node[0]
@@ -64,8 +66,11 @@ def to_sympy(expr: Expression, symbols: Sequence[sympy.Symbol], real: bool = Fal
         else:
             left = stack.pop()
             stack.append(SYMPY_BINARY[op](left, stack.pop()))
-        if real and stack[-1].is_number and not (stack[-1].is_extended_real and stack[-1].is_finite):
-            raise ExpressionError(f"{stack[-1]} is not a finite real number")
+        if real and stack[-1].is_number:
+            value = stack[-1]
+            if not (value.is_extended_real and value.is_finite) or not math.isfinite(float(value)):
+                raise ExpressionError(f"{value} is not a finite real double")
+            stack[-1] = sympy.Float(float(value))
     return stack[0]
 
 

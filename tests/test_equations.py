@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import sympy
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 
 from conftest import random_trees
 from mbrl_symbolic.equations import from_sympy, simplified, size, to_sympy
@@ -21,6 +21,7 @@ def _values(e: Expression, rows: np.ndarray) -> np.ndarray:
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(random_trees(depth=4))
+@example([("ceil",), ("square",), ("const", 9.435337165082605e-231)])  # exact, 1; in doubles, 0 (underflow)
 def test_the_canonical_form_has_the_same_values_and_never_more_nodes(nodes):
     e = Expression(tuple(nodes), 3)
     s = simplified(e)
