@@ -5,7 +5,7 @@ import pyoperon
 import pytest
 import sympy
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from conftest import TINY_OPERON, random_trees
@@ -155,6 +155,7 @@ fast_rows = st.lists(st.lists(st.one_of(st.sampled_from([0.0, -0.0, 1.0, -1.0, 1
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(random_trees(depth=4), min_size=6, max_size=6), fast_rows, st.integers(0, 2**31))
+@example([[("const", 0.0)]] * 5 + [[("sin",), ("atan",), ("sqrt",), ("var", 2)]], [[0.0, 0.0, -1.0]], 0)  # NaN, not -1
 def test_the_compiled_path_equals_the_torch_path(trees, inputs, seed):
     members = _members(trees)
     compiled, traced = CompiledEvaluator(members), TracedEvaluator(members)

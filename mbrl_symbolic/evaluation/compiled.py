@@ -145,15 +145,17 @@ def build(source: str) -> ctypes.CDLL:
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
-    # -march=native tunes the library to this CPU, so the host is part of its name.
-    digest = hashlib.sha256((source + sys.platform + platform.node() + platform.machine()).encode()).hexdigest()[:24]
+    # -march=native tunes the library to this CPU, so the host is part of its name, as are the flags.
+    # No -fno-math-errno: with it gcc 12 folds sin(atan(sqrt(-1))) to -1 where torch gives NaN.
+    flags = ["-O3", "-march=native", "-shared", "-fPIC"]
+    digest = hashlib.sha256((source + " ".join(flags) + sys.platform + platform.node() + platform.machine()
+                             ).encode()).hexdigest()[:24]
     library = _cache_dir() / f"members_{digest}.so"
     if not library.exists():
         src = library.with_suffix(f".{os.getpid()}.c")
         src.write_text(source)
         tmp = library.with_suffix(f".{os.getpid()}.so")
-        done = subprocess.run([cc, "-O3", "-march=native", "-fno-math-errno", "-shared", "-fPIC", "-o", str(tmp), str(src),
-                               "-lm"], capture_output=True, text=True)
+        done = subprocess.run([cc, *flags, "-o", str(tmp), str(src), "-lm"], capture_output=True, text=True)
         src.unlink(missing_ok=True)
         if done.returncode != 0:
             raise RuntimeError(f"{cc} failed: {done.stderr.strip()[:500]}")
