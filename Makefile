@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 TORCH_SPEC ?= torch==2.13.0
 PIP := $(PY) -m pip --disable-pip-version-check
 
-.PHONY: setup demo test clean
+.PHONY: setup demo test fuzz clean
 
 $(VENV)/.deps: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -27,8 +27,17 @@ demo: setup
 	@echo "Learned equations (elites, last training round):"
 	@cat "$$(ls -td exp/pets/default/toy_1d/*/* | head -1)/equations.md"
 
+# Reproducible: hypothesis draws the same examples every run (profile `ci`, tests/conftest.py).
 test: setup
 	cd tests && $(abspath $(VENV))/bin/python -m pytest -q $(PYTEST_ARGS)
+
+# Exploration: the property-based tests only, FUZZ_RUNS times with new random examples each
+# (profile `fuzz`); a failure is kept in tests/.hypothesis/ and replayed first by the next run.
+FUZZ_RUNS ?= 3
+fuzz: setup
+	cd tests && for run in $$(seq $(FUZZ_RUNS)); do \
+	  $(abspath $(VENV))/bin/python -m pytest -q -m hypothesis --hypothesis-profile=fuzz $(PYTEST_ARGS) || exit 1; \
+	done
 
 clean:
 	rm -rf $(VENV) exp build *.egg-info

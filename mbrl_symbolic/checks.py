@@ -11,19 +11,26 @@ class ConfigError(ValueError):
     """
 
 
-def check_int(key: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(f"{key} must be an integer >= {low}, got {value!r}.")
+def check_number(key: str, value: Any, *, low: float = -math.inf, high: float = math.inf, integer: bool = False,
+                 strict: bool = False, strict_high: bool = False, optional: bool = False) -> Any:
+    """``value`` itself when it is a finite number (an int, not a bool, with ``integer``) in
+    ``[low, high]`` (open at ``low`` with ``strict``, at ``high`` with ``strict_high``), or None
+    with ``optional``; else raises a :class:`ConfigError` naming ``key`` and the valid values. The
+    one check of numeric settings."""
+    if value is None and optional:
+        return value
+    ok = not isinstance(value, bool) and isinstance(value, int if integer else (int, float)) and math.isfinite(value)
+    if not ok or not (value > low if strict else value >= low) or not (value < high if strict_high else value <= high):
+        kind = "an integer" if integer else "a number"
+        if high < math.inf:
+            bound = f"in {'(' if strict else '['}{low:g}, {high:g}{')' if strict_high else ']'}"
+        elif low > -math.inf:
+            bound = f"{'>' if strict else '>='} {low:g}"
+        else:
+            bound = ""
+        text = " ".join(filter(None, [kind, bound, "or null" if optional else ""]))
+        raise ConfigError(f"{key} must be {text}, got {value!r}.")
     return value
-
-
-def check_positive_seconds(key: str, value: Any, what: str) -> Optional[float]:
-    """``None`` or a finite number of seconds > 0."""
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"{key} must be a positive number of seconds {what}, or null for no limit; got {value!r}.")
-    return float(value)
 
 
 def check_names(key: str, names: Optional[Sequence[Any]], size: int, default: str) -> List[str]:

@@ -1,12 +1,12 @@
 """OmegaConf resolvers of the plugin's configs, and up-front checks of a composed run config."""
-from typing import List
+from typing import Any, Dict, List, Tuple
 
 import gymnasium as gym
 import omegaconf
 import torch
 from omegaconf import OmegaConf
 
-from mbrl_symbolic.checks import ConfigError
+from mbrl_symbolic.checks import ConfigError, check_number
 
 
 def default_device() -> str:
@@ -19,29 +19,18 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver("mbrl_symbolic_default_device", default_device)
 
 
-# (key, lowest valid value); keys absent from a config (e.g. CEM keys under MPPI) are skipped.
-_INT_KEYS = [
-    ("seed", 0),
-    ("torch_num_threads", 1),
-    ("overrides.num_steps", 1),
-    ("overrides.trial_length", 1),
-    ("overrides.freq_train_model", 1),
-    ("overrides.model_batch_size", 1),
-    ("overrides.planning_horizon", 1),
-    ("overrides.cem_num_iters", 1),
-    ("overrides.cem_population_size", 1),
-    ("overrides.num_elites", 1),
-    ("overrides.patience", 1),
-    ("overrides.num_epochs_train_model", 1),
-    ("algorithm.initial_exploration_steps", 0),
-    ("algorithm.num_particles", 1),
-    ("algorithm.dataset_size", 1),
-    ("dynamics_model.ensemble_size", 1),
-]
-_RANGE_KEYS = [
-    ("overrides.validation_ratio", lambda v: 0 <= v < 1, "in [0, 1)"),
-    ("overrides.cem_elite_ratio", lambda v: 0 < v <= 1, "in (0, 1]"),
-    ("overrides.cem_alpha", lambda v: 0 <= v <= 1, "in [0, 1]"),
+# (key, the check's bounds); keys absent from a config (e.g. CEM keys under MPPI) are skipped.
+_NUMBER_KEYS: List[Tuple[str, Dict[str, Any]]] = [
+    *((key, {"low": low, "integer": True}) for key, low in (
+        ("seed", 0), ("torch_num_threads", 1), ("overrides.num_steps", 1), ("overrides.trial_length", 1),
+        ("overrides.freq_train_model", 1), ("overrides.model_batch_size", 1), ("overrides.planning_horizon", 1),
+        ("overrides.cem_num_iters", 1), ("overrides.cem_population_size", 1), ("overrides.num_elites", 1),
+        ("overrides.patience", 1), ("overrides.num_epochs_train_model", 1),
+        ("algorithm.initial_exploration_steps", 0), ("algorithm.num_particles", 1), ("algorithm.dataset_size", 1),
+        ("dynamics_model.ensemble_size", 1))),
+    ("overrides.cem_elite_ratio", {"low": 0, "high": 1, "strict": True}),
+    ("overrides.cem_alpha", {"low": 0, "high": 1}),
+    ("overrides.validation_ratio", {"low": 0, "high": 1, "strict_high": True}),
 ]
 
 
@@ -52,14 +41,13 @@ def validate(cfg: omegaconf.DictConfig, env: gym.Env) -> None:
         ConfigError: listing every problem found, each with its key and the valid values.
     """
     problems: List[str] = []
-    for key, low in _INT_KEYS:
+    for key, bounds in _NUMBER_KEYS:
         value = OmegaConf.select(cfg, key, default=None)
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < low):
-            problems.append(f"{key}={value!r}: must be an integer >= {low}")
-    for key, valid, text in _RANGE_KEYS:
-        value = OmegaConf.select(cfg, key, default=None)
-        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or not valid(value)):
-            problems.append(f"{key}={value!r}: must be a number {text}")
+        try:
+            if value is not None:
+                check_number(key, value, **bounds)
+        except ConfigError as e:
+            problems.append(str(e))
     members = OmegaConf.select(cfg, "dynamics_model.ensemble_size", default=None)
     elites = OmegaConf.select(cfg, "overrides.num_elites", default=None)
     if isinstance(members, int) and isinstance(elites, int) and elites > members:

@@ -5,16 +5,17 @@ An :class:`Expression` is a tree stored as a list of nodes in prefix order. A no
 :data:`OPERATORS`. This list is also the file format: it is read back by
 :meth:`Expression.from_json`, which checks every node and never evaluates a string.
 
-The module depends on nothing but the standard library: evaluation in torch lives in
-:mod:`mbrl_symbolic.evaluation`, the sympy form in :mod:`mbrl_symbolic.equations`. Operator
-semantics follow Operon's (the default regressor), so that compiled expressions reproduce
-``pyoperon``'s own predictions.
+The module depends on nothing but the standard library: evaluation in torch and C lives in
+:mod:`mbrl_symbolic.evaluation`, the sympy form in :mod:`mbrl_symbolic.algebra`; all of them are
+folds of the tree (:meth:`Expression.fold`). Operator semantics follow Operon's (the default
+regressor), so that compiled expressions reproduce ``pyoperon``'s own predictions.
 """
 import math
 from dataclasses import dataclass
-from typing import Dict, List, Sequence, Tuple, Union
+from typing import Callable, Dict, List, Sequence, Tuple, TypeVar, Union
 
 Node = Tuple[Union[str, int, float], ...]
+T = TypeVar("T")
 
 UNARY = ("neg", "abs", "acos", "asin", "atan", "cbrt", "ceil", "cos", "cosh", "exp", "floor", "log", "logabs",
          "log1p", "sin", "sinh", "sqrt", "sqrtabs", "square", "tan", "tanh")
@@ -26,6 +27,20 @@ OPERATORS = tuple(sorted(set(ARITY) - {"var", "const"}))
 # Far above any useful equation; they bound the work (and the recursion) a hostile file can cause.
 MAX_NODES = 10_000
 MAX_DEPTH = 200
+
+# Integer and half-integer powers as operators, so that no exponent is a constant that a refit
+# could move off an integer (a negative base would then give NaN). Exponent -> the nodes of
+# ``base ** exponent``, with BASE where the base's nodes go; both readers of equations (sympy
+# forms and written text) use it.
+BASE: Node = ("base",)
+POWERS: Dict[float, Tuple[Node, ...]] = {
+    1.0: (BASE,),
+    2.0: (("square",), BASE),
+    3.0: (("mul",), BASE, ("square",), BASE),
+    4.0: (("square",), ("square",), BASE),
+    0.5: (("sqrt",), BASE),
+}
+POWERS.update({-exponent: (("div",), ("const", 1.0), *form) for exponent, form in POWERS.items()})
 
 
 class ExpressionError(ValueError):
@@ -100,12 +115,44 @@ class Expression:
 
     @property
     def constants(self) -> List[float]:
+        """The constants' values in prefix order."""
         return [float(node[1]) for node in self.nodes if node[0] == "const"]
 
     def with_constants(self, values: Sequence[float]) -> "Expression":
+        """``self`` with its constants, in prefix order, replaced by ``values`` (as many)."""
         values = iter(values)
         nodes = tuple(("const", float(next(values))) if n[0] == "const" else n for n in self.nodes)
         return Expression(nodes, self.n_inputs)
+
+    # ------------------------------------------------------------------ the one walker
+    def fold(self, var: Callable[[int], T], const: Callable[[int, float], T], unary: Callable[[str, T], T],
+             binary: Callable[[str, T, T], T]) -> T:
+        """The tree folded bottom-up into one value (a torch closure, C text, a sympy form...).
+
+        Args:
+            var: ``var(j)`` for input ``j``.
+            const: ``const(k, value)`` for the ``k``-th constant in prefix order, its index in
+                :attr:`constants` (the evaluators address a flat constant vector by it).
+            unary: ``unary(op, a)`` for a one-operand operator, ``a`` its operand's value.
+            binary: ``binary(op, a, b)`` for a two-operand operator, ``a`` the left operand's value.
+
+        Nodes are visited last to first, so each callback runs after its operands' callbacks.
+        """
+        stack: List[T] = []
+        k = sum(1 for node in self.nodes if node[0] == "const")
+        for node in reversed(self.nodes):
+            op = node[0]
+            if op == "var":
+                stack.append(var(int(node[1])))
+            elif op == "const":
+                k -= 1
+                stack.append(const(k, float(node[1])))
+            elif ARITY[op] == 1:
+                stack.append(unary(op, stack.pop()))
+            else:
+                left = stack.pop()
+                stack.append(binary(op, left, stack.pop()))
+        return stack[0]
 
 
 def _validate(nodes: Tuple[Node, ...], n_inputs: int) -> None:

@@ -3,13 +3,16 @@
 The text is parsed with Python's own parser (``ast``, nothing is evaluated) and only a whitelist
 becomes nodes: numbers, the given variable names, ``+ - * / **``, unary minus, and calls of the
 functions in :data:`FUNCTIONS`. Anything else (attribute access, subscripts, lambdas, keywords,
-comparisons, names that are not variables...) is refused with a message naming it.
+comparisons, names that are not variables...) is refused with a message naming it. A power with a
+number as exponent is written as sympy forms are (:data:`~mbrl_symbolic.expression.POWERS`:
+``x**3`` is ``x * square(x)``, ``x**-0.5`` is ``1 / sqrt(x)``), so that no refit moves an integer
+exponent.
 """
 import ast
 import math
 from typing import Dict, List, Sequence
 
-from mbrl_symbolic.expression import MAX_DEPTH, MAX_NODES, Expression, ExpressionError, Node
+from mbrl_symbolic.expression import BASE, MAX_DEPTH, MAX_NODES, POWERS, Expression, ExpressionError, Node
 
 FUNCTIONS: Dict[str, str] = {
     "sin": "sin", "cos": "cos", "tan": "tan", "asin": "asin", "acos": "acos", "atan": "atan", "sinh": "sinh",
@@ -68,9 +71,10 @@ def parse(text: str, names: Sequence[str]) -> Expression:
                 exponent = _literal(node.right)
                 if exponent is not None and abs(exponent) > MAX_EXPONENT:
                     raise ParseError(f"the power {exponent:g} in {text[:60]!r} is beyond +-{MAX_EXPONENT:g}")
-                if exponent == 2:
-                    nodes.append(("square",))
-                    return emit(node.left, depth + 1)
+                if exponent is not None:  # a number: its operator form, as from_sympy writes it, else one constant
+                    for part in POWERS.get(exponent, (("pow",), BASE, ("const", exponent))):
+                        emit(node.left, depth + 1) if part == BASE else nodes.append(part)
+                    return
             op = {ast.Add: "add", ast.Sub: "sub", ast.Mult: "mul", ast.Div: "div", ast.Pow: "pow"}[type(node.op)]
             nodes.append((op,))
             emit(node.left, depth + 1)

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any, Dict, List
 
 from mbrl_symbolic.expression import Expression, ExpressionError
-from mbrl_symbolic.regressors import FrontEntry
+from mbrl_symbolic.front import FrontEntry
 
 FILE_FORMAT = "mbrl_symbolic.SymbolicEnsemble"
 FILE_VERSION = 2  # 2 adds each output's candidates ("fronts"); version 1 files still load

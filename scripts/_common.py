@@ -22,6 +22,7 @@ import torch
 
 import mbrl.models
 import mbrl.planning
+import mbrl.types
 import mbrl.util.common
 import mbrl.util.replay_buffer
 
@@ -38,6 +39,15 @@ def compose(overrides: Sequence[str]) -> omegaconf.DictConfig:
     register_resolvers()
     with hydra.initialize(version_base="1.1", config_path=None):
         return hydra.compose("mbrl_symbolic", overrides=list(overrides))
+
+
+def with_overrides(cfg: omegaconf.DictConfig, values: Dict[str, object]) -> omegaconf.DictConfig:
+    """A copy of ``cfg`` with ``values`` (dotted key -> value) set, new keys included (e.g.
+    ``overrides.process_noise``): one variant of a study."""
+    cfg = cfg.copy()
+    for key, value in values.items():
+        omegaconf.OmegaConf.update(cfg, key, value, merge=False, force_add=True)
+    return cfg
 
 
 def random_data(cfg: omegaconf.DictConfig, n: int, seed: int, capacity: Optional[int] = None
@@ -62,6 +72,48 @@ def random_data(cfg: omegaconf.DictConfig, n: int, seed: int, capacity: Optional
 def build_model(cfg: omegaconf.DictConfig, env: gym.Env) -> mbrl.models.OneDTransitionRewardModel:
     """The dynamics model exactly as ``pets.train`` builds it."""
     return mbrl.util.common.create_one_dim_tr_model(cfg, env.observation_space.shape, env.action_space.shape)
+
+
+def model_targets(model: mbrl.models.OneDTransitionRewardModel, batch: mbrl.types.TransitionBatch) -> np.ndarray:
+    """What ``model`` (MBRL-lib's wrapper) learns for ``batch``: ``[delta_obs, reward?]``.
+
+    Args:
+        model: the wrapper; its ``target_is_delta``, ``no_delta_list`` and ``learned_rewards``
+            say what it learns.
+        batch: B transitions.
+
+    Returns:
+        np.ndarray: (B, obs_size + learned_rewards) float64 targets: ``next_obs - obs`` per
+        observation dimension (``next_obs`` itself for the wrapper's no-delta dimensions), then
+        the reward when it is learned.
+    """
+    obs, _, next_obs, rewards, *_ = batch.astuple()
+    target = np.asarray(next_obs, np.float64).copy()
+    if model.target_is_delta:
+        delta = [d for d in range(target.shape[-1]) if d not in set(model.no_delta_list)]
+        target[..., delta] -= np.asarray(obs, np.float64)[..., delta]
+    if model.learned_rewards:
+        target = np.concatenate([target, np.asarray(rewards, np.float64)[..., None]], axis=-1)
+    return target
+
+
+def model_inputs(model: mbrl.models.OneDTransitionRewardModel, obs: np.ndarray, act: np.ndarray) -> torch.Tensor:
+    """The inner model's input for raw rows, as the wrapper builds it: ``[obs, act]``, normalised
+    when the wrapper normalises (the MLP; the symbolic model takes raw inputs).
+
+    Args:
+        model: the wrapper (its ``input_normalizer`` is None when it does not normalise).
+        obs, act (np.ndarray): (B, obs_size) and (B, act_size).
+
+    Returns:
+        torch.Tensor: (B, obs_size + act_size) float32 on the model's device.
+    """
+    if model.obs_process_fn is not None:
+        raise ValueError("the scripts' envs have no obs_process_fn; this model's wrapper has one")
+    x = torch.cat([torch.as_tensor(np.asarray(obs)), torch.as_tensor(np.asarray(act))], dim=-1).to(model.device)
+    if model.input_normalizer is not None:
+        x = model.input_normalizer.normalize(x)
+    return x.float().to(model.device)
 
 
 def build_trainer(cfg: omegaconf.DictConfig, model: mbrl.models.Model) -> mbrl.models.ModelTrainer:

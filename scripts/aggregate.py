@@ -8,9 +8,16 @@ episode first reached `--threshold`; per group: those over seeds. Writes `<out>/
 env steps, one colour per group, one line per seed).
 
     .venv/bin/python scripts/aggregate.py exp/pets/default/cartpole_continuous/2026.12.13/101500 [more folders]
+
+With `--measure <script>`, the folders are instead the `measure.out` folders of a Hydra-run
+experiment script (scripts/_sweep.py), and their rows, joined, go through that script's own
+summary (what its Summary callback writes when a multirun ends):
+
+    .venv/bin/python scripts/aggregate.py --measure poles exp/poles [more folders] --out exp/poles_all
 """
 import argparse
 import csv
+import importlib
 import math
 import pathlib
 import statistics
@@ -19,6 +26,7 @@ from typing import Dict, List
 import yaml
 
 import _common
+import _sweep
 
 JOB_FIELDS = ["group", "seed", "episodes", "env_steps", "first_reward", "best_reward", "last_reward",
               "first_solved_step", "dir"]
@@ -30,6 +38,8 @@ def parse_args() -> argparse.Namespace:
                         help="one or more Hydra multirun folders (each holds 0/, 1/, ...); their jobs form one table")
     parser.add_argument("--threshold", type=float, default=200.0, help="episode reward that counts as solved")
     parser.add_argument("--out", type=pathlib.Path, default=None, help="defaults to the first sweep folder")
+    parser.add_argument("--measure", default=None,
+                        help="an experiment script's name (e.g. poles): summarise the rows of its measure.out folders")
     return parser.parse_args()
 
 
@@ -108,6 +118,14 @@ def plot(jobs: List[Dict], threshold: float, png: pathlib.Path) -> None:
 def main() -> None:
     args = parse_args()
     out = args.out or args.sweep_dirs[0]
+    if args.measure:
+        rows = [row for folder in args.sweep_dirs for row in _sweep.read_rows(folder)]
+        if not rows:
+            raise SystemExit(f"no rows under {', '.join(map(str, args.sweep_dirs))}/rows: pass the measure.out folders "
+                             f"of `{args.measure}.py -m ...` runs.")
+        out.mkdir(parents=True, exist_ok=True)
+        importlib.import_module(args.measure).summarise(rows, out)
+        return
     jobs = read_jobs(args.sweep_dirs, args.threshold)
     shared = group_jobs(jobs)
     summary = summarise(jobs)

@@ -36,7 +36,7 @@ import torch
 
 import mbrl_symbolic
 import _common
-from mbrl_symbolic.equations import size
+from mbrl_symbolic.algebra import size
 
 
 def parse_args() -> argparse.Namespace:
@@ -94,8 +94,8 @@ def nmse(model, batch) -> Dict[str, List[float]]:
     """Per-dimension NMSE of every member on held-out transitions (squared error / target variance)."""
     with torch.no_grad():
         score, _ = model.eval_score(batch)  # (E, B, out), MBRL-lib's own scoring
-        _, target = model._process_batch(batch)  # the wrapper's own (input, target) split
-    per_member = (score.mean(dim=1) / target.var(dim=0, unbiased=False).to(score.dtype)).cpu().numpy()  # (E, out)
+    target = _common.model_targets(model, batch)  # (B, out)
+    per_member = score.double().mean(dim=1).cpu().numpy() / target.var(axis=0)  # (E, out)
     elites = list(getattr(model.model, "elite_models", None) or range(len(per_member)))
     return {"elites_max": per_member[elites].max(axis=0).tolist(), "all_max": per_member.max(axis=0).tolist(),
             "elites_median": np.median(per_member[elites], axis=0).tolist()}
@@ -170,7 +170,7 @@ def part_train_plan_throughput(args: argparse.Namespace) -> None:
             model_env, agent = _common.build_agent(cfg, env, model, term_fn, reward_fn)
             if "plan" in args.parts:
                 plan = {**time_planning(args, env, agent), "trained_on": n}
-                build = getattr(getattr(model.model, "_evaluator", None), "build_seconds", None)
+                build = getattr(getattr(model.model, "evaluator", None), "build_seconds", None)
                 if build is not None:  # the compiled planner path's build, against this round's fit
                     plan.update(build_s=build, build_over_fit=build / wall)
                 merge(args, "plan", model_name, plan)

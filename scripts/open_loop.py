@@ -1,37 +1,32 @@
 """Open-loop prediction error: constants fitted on one-step errors against constants fine-tuned on
-k-step rollouts (`dynamics_model.multistep_horizon`).
+k-step rollouts (`dynamics_model.multistep.horizon`).
 
 For each environment, seed and horizon setting: one PETS training round of the symbolic model on
-`--n` random-policy transitions, then open-loop rollouts of `--steps` steps from every window of
-held-out random-policy trajectories that long, under the recorded actions. The score is each
-elite's squared error per observation dimension over the steps, divided by the dimension's
-variance, averaged (an NMSE over the rollout). Writes `<out>/open_loop.csv` and a summary.
+`measure.n` random-policy transitions, then open-loop rollouts of `measure.steps` steps from every
+window of held-out random-policy trajectories that long, under the recorded actions. The score is
+each elite's squared error per observation dimension over the steps, divided by the dimension's
+variance, averaged (an NMSE over the rollout). Both horizon settings of a seed train on the same
+data and are scored on the same held-out windows (both are drawn from the seed). The summary is
+`open_loop_summary.md`.
 
-    .venv/bin/python scripts/open_loop.py --envs pets_cartpole pets_inv_pendulum --seeds 0 1 2
+    .venv/bin/python scripts/open_loop.py -m overrides=pets_cartpole,pets_inv_pendulum seed=0,1,2 \
+        dynamics_model.multistep.horizon=1,15 [hydra/launcher=local]
+
+Settings: scripts/conf/open_loop.yaml (`measure.*`, and any mbrl-symbolic key); rows and the summary
+go to `measure.out` (exp/open_loop), and a rerun skips the points already measured (scripts/_sweep.py).
 """
-import argparse
 import pathlib
+from typing import Dict, List
 
 import numpy as np
+import omegaconf
 import torch
+from hydra.core.hydra_config import HydraConfig
 
 import _common
-from mbrl_symbolic.evaluation import compile_expression
+import _sweep
+from mbrl_symbolic.evaluation import compile_expression, constant_offsets, flat_constants
 from mbrl_symbolic.fitting.multistep import rollout, windows
-
-FIELDS = ["env", "seed", "multistep_horizon", "windows", "open_loop_nmse", "train_s"]
-
-
-def parse_args() -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--envs", nargs="+", default=["pets_cartpole", "pets_inv_pendulum"])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--n", type=int, default=50, help="random training transitions")
-    parser.add_argument("--steps", type=int, default=15, help="open-loop steps scored (and fine-tuned on)")
-    parser.add_argument("--n-test", type=int, default=3000, help="held-out random transitions")
-    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every run")
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/open_loop"))
-    return parser.parse_args()
 
 
 def score(model, test, steps: int) -> tuple:
@@ -46,12 +41,10 @@ def score(model, test, steps: int) -> tuple:
     scale = targets.reshape(-1, targets.shape[-1]).var(dim=0).clamp_min(1e-12)
     errors = []
     for m in ens.elite_models:
-        outputs = ens.expressions()[m][: len(delta)]
-        programs, offset = [], 0
-        for expr in outputs:
-            programs.append(compile_expression(expr, offset))
-            offset += len(expr.constants)
-        c = torch.tensor([v for e in outputs for v in e.constants], dtype=torch.float64)
+        outputs = [ens.expressions()[m][: len(delta)]]
+        programs = [compile_expression(e, k) for e, k in zip(outputs[0], constant_offsets(outputs)[0])]
+        c = torch.tensor(flat_constants(outputs), dtype=torch.float64)
+
         def guard(out: torch.Tensor) -> torch.Tensor:  # each step's outputs, as the planner sees them
             return ens.guard(torch.nn.functional.pad(out, (0, ens.out_size - len(delta))))[:, : len(delta)]
 
@@ -61,41 +54,35 @@ def score(model, test, steps: int) -> tuple:
     return len(start), float(np.mean(errors))
 
 
-def main() -> None:
-    args = parse_args()
-    torch.set_num_threads(1)
-    args.out.mkdir(parents=True, exist_ok=True)
-    csv_path = args.out / "open_loop.csv"
-    done = {(r["env"], int(r["seed"]), int(r["multistep_horizon"])) for r in _common.read_rows(csv_path)}
-    for env_name in args.envs:
-        for seed in args.seeds:
-            for horizon in (1, args.steps):
-                if (env_name, seed, horizon) in done:
-                    continue
-                cfg = _common.compose([f"overrides={env_name}", "dynamics_model=symbolic", "device=cpu", f"seed={seed}",
-                                       f"++overrides.symbolic_multistep_horizon={horizon}", *args.overrides])
-                env, _, _, buffer = _common.random_data(cfg, args.n, seed)
-                test = _common.random_data(cfg, args.n_test, seed + 1000)[3]
-                model = _common.build_model(cfg, env)
-                train_s = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer)
-                n_windows, nmse = score(model, test, args.steps)
-                row = {"env": env_name, "seed": seed, "multistep_horizon": horizon, "windows": n_windows,
-                       "open_loop_nmse": nmse, "train_s": round(train_s, 1)}
-                _common.append_rows(csv_path, [row], FIELDS)
-                print(row, flush=True)
-    rows = _common.read_rows(csv_path)
-    table = []
-    for env_name in args.envs:
-        for horizon in sorted({int(r["multistep_horizon"]) for r in rows}):
-            sel = [r for r in rows if r["env"] == env_name and int(r["multistep_horizon"]) == horizon]
-            table.append([env_name, horizon, _common.median_range([float(r["open_loop_nmse"]) for r in sel]),
-                          _common.median_range([float(r["train_s"]) for r in sel], "{:.0f}"),
-                          _common.median_range([float(r["windows"]) for r in sel], "{:.0f}")])
-    text = _common.markdown_table(["env", "multistep_horizon", f"{args.steps}-step open-loop NMSE (elites)",
-                                   "round (s)", "held-out windows"], table)
-    (args.out / "open_loop_summary.md").write_text(text)
+def measure(cfg: omegaconf.DictConfig) -> dict:
+    m, seed = cfg.measure, cfg.seed
+    env, _, _, buffer = _common.random_data(cfg, m.n, seed)
+    test = _common.random_data(cfg, m.n_test, seed + 1000)[3]
+    model = _common.build_model(cfg, env)
+    train_s = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer)
+    n_windows, nmse = score(model, test, m.steps)
+    return {"env": HydraConfig.get().runtime.choices["overrides"], "seed": seed,
+            "multistep_horizon": int(cfg.dynamics_model.multistep.horizon), "steps": int(m.steps),
+            "windows": n_windows, "open_loop_nmse": nmse, "train_s": round(train_s, 1)}
+
+
+def summarise(rows: List[Dict], out: pathlib.Path) -> None:
+    """``open_loop_summary.md``: median [min, max] over seeds per environment and horizon (one table
+    per number of steps scored)."""
+    text = ""
+    for steps in sorted({r["steps"] for r in rows}):
+        scored, table = _sweep.cells(rows, steps=steps), []
+        for env_name in sorted({r["env"] for r in scored}):
+            for horizon in sorted({r["multistep_horizon"] for r in scored}):
+                sel = _sweep.cells(scored, env=env_name, multistep_horizon=horizon)
+                table.append([env_name, horizon, _common.median_range([r["open_loop_nmse"] for r in sel]),
+                              _common.median_range([r["train_s"] for r in sel], "{:.0f}"),
+                              _common.median_range([r["windows"] for r in sel], "{:.0f}")])
+        header = ["env", "multistep_horizon", f"{steps}-step open-loop NMSE (elites)", "round (s)", "held-out windows"]
+        text += ("\n" if text else "") + _common.markdown_table(header, table)
+    (out / "open_loop_summary.md").write_text(text)
     print(text)
 
 
 if __name__ == "__main__":
-    main()
+    _sweep.main("open_loop", measure)

@@ -1,78 +1,58 @@
 """The paper's toy 1-D MDP (Figs. 2 and 4): one model update from random transitions, then roll-outs.
 
-For each model (symbolic, mlp), number of random transitions (500 and 20) and seed: collect the
-random-policy transitions of `toy_1d`, run one PETS training round (MBRL-lib's trainer through
-`train_model_and_save_model_and_data`, config composed with `overrides=pets_toy_1d
-dynamics_model=<model>`), then run `--eval-episodes` evaluation episodes with MBRL-lib's CEM agent
-on that model (learned reward; the paper's CEM settings from pets_toy_1d). Each return is divided by
-the exact optimal return from the same start state, computed by dynamic programming on a grid of
-step `--grid-step` (the optimum of `s' = s + a`, `|a| <= 1`, is a max over a window, so the grid
-value is exact up to the grid step). Writes `<out>/toy_mdp.csv` (one row per episode), per-run JSON
-with the members' learned reward at a = 0 and the roll-outs, and `<out>/toy_mdp.png`.
+One job per model (`dynamics_model`: symbolic, mlp), number of random transitions (`measure.size`,
+the paper's 500 and 20) and seed: collect the random-policy transitions of `toy_1d`, run one PETS
+training round (MBRL-lib's trainer through `train_model_and_save_model_and_data`, the plugin's
+config with `overrides=pets_toy_1d`), then run `measure.eval_episodes` evaluation episodes with
+MBRL-lib's CEM agent on that model (learned reward; the paper's CEM settings from pets_toy_1d).
+Each return is divided by the exact optimal return from the same start state, computed by dynamic
+programming on a grid of step `measure.grid_step` (the optimum of `s' = s + a`, `|a| <= 1`, is a
+max over a window, so the grid value is exact up to the grid step). A job's rows: one per episode;
+it also writes `curves/<model>_<size>_seed<seed>.json` under `measure.out` with the members'
+learned reward at a = 0 and the roll-outs, which `toy_mdp.png` plots for seed 0.
 
-    .venv/bin/python scripts/toy_mdp.py --models symbolic mlp --random-transitions 500 20 --seeds 0 1 2
-    .venv/bin/python scripts/toy_mdp.py --plot-only
+The run of docs/results.md section 4:
+
+    .venv/bin/python scripts/toy_mdp.py -m dynamics_model=symbolic measure.size=500,100,50,20 \
+        seed=0,1,2 [hydra/launcher=local]
+
+Settings: scripts/conf/toy_mdp.yaml (`measure.*`, and any mbrl-symbolic key); rows, curves and the
+summary (`toy_mdp_summary.md`, `toy_mdp.png`) go to `measure.out` (exp/toy_mdp), and a rerun skips
+the points already measured (scripts/_sweep.py; `scripts/aggregate.py --measure toy_mdp
+exp/toy_mdp` rewrites the summary alone).
 """
-import argparse
 import json
+import os
 import pathlib
+from typing import Dict, List
 
 import numpy as np
-import scipy.ndimage
+import omegaconf
 import torch
+from hydra.core.hydra_config import HydraConfig
 
 import _common
-from mbrl_symbolic.envs.toy_1d import toy_1d_reward
+import _sweep
+from mbrl_symbolic.envs.toy_1d import Toy1DOptimalReturn, toy_1d_reward
 
-FIELDS = ["model", "random_transitions", "seed", "episode", "start_state", "episode_return",
-          "optimal_return", "fraction_of_optimal", "reward_nmse_extrapolation", "train_s"]
 S_PLOT = np.linspace(-11, 11, 1101)
+PLOT_SEED = 0  # the seed whose runs toy_mdp.png shows
 
 
-def parse_args() -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--models", nargs="+", default=["symbolic", "mlp"])
-    parser.add_argument("--random-transitions", type=int, nargs="+", default=[500, 20])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--eval-episodes", type=int, default=3)
-    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every run")
-    parser.add_argument("--grid-step", type=float, default=1e-3, help="dynamic-programming grid step")
-    parser.add_argument("--torch-threads", type=int, default=1)
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/toy_mdp"))
-    parser.add_argument("--plot-only", action="store_true")
-    return parser.parse_args()
+def write_atomically(path: pathlib.Path, text: str) -> None:
+    """``path`` written whole or not at all (a temporary file, then ``os.replace``)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
 
 
-class OptimalReturn:
-    """Exact optimal return of the toy MDP by dynamic programming on a grid of step ``h``.
-
-    ``V_k(s) = max_{|s' - s| <= 1} r(s') + V_{k-1}(s')``; the max over the window is a sliding
-    maximum over the grid, so ``V_k`` costs one pass per step."""
-
-    def __init__(self, horizon: int, h: float, reach: float):
-        self.h = h
-        self.grid = np.arange(-round(reach / h), round(reach / h) + 1) * h
-        self.window = round(1.0 / h)
-        r = toy_1d_reward(self.grid)
-        self.q = r.copy()  # r(s') + V_{k-1}(s') for the last step k = horizon
-        for _ in range(horizon - 1):
-            v = scipy.ndimage.maximum_filter1d(self.q, 2 * self.window + 1, mode="constant", cval=-np.inf)
-            self.q = r + v
-
-    def __call__(self, s0: float) -> float:
-        i = int(np.searchsorted(self.grid, s0))
-        lo, hi = np.searchsorted(self.grid, [s0 - 1.0, s0 + 1.0 + 1e-12])
-        if lo == 0 or hi >= len(self.grid) or i >= len(self.grid):
-            raise ValueError(f"start state {s0} lies outside the DP grid; enlarge its reach.")
-        return float(self.q[lo:hi].max())
-
-
-def run(args: argparse.Namespace, model_name: str, n: int, seed: int) -> list:
-    """One model update from ``n`` random transitions, then the evaluation episodes; writes the
-    members' learned reward at a = 0 and the roll-outs to ``curves/``."""
-    cfg = _common.compose([f"dynamics_model={model_name}", "overrides=pets_toy_1d", "device=cpu", f"seed={seed}",
-                           *args.overrides])
-    optimal = OptimalReturn(cfg.overrides.trial_length, args.grid_step, reach=cfg.overrides.trial_length + 2)
+def measure(cfg: omegaconf.DictConfig) -> List[dict]:
+    """One model update from ``measure.size`` random transitions, then the evaluation episodes;
+    writes the members' learned reward at a = 0 and the roll-outs to ``curves/``."""
+    m, seed, n = cfg.measure, cfg.seed, int(cfg.measure.size)
+    model_name = HydraConfig.get().runtime.choices["dynamics_model"]
+    optimal = Toy1DOptimalReturn(cfg.overrides.trial_length, m.grid_step)
     np.random.seed(seed)
     torch.manual_seed(seed)
     env, term_fn, reward_fn, buffer = _common.random_data(cfg, n, seed)
@@ -82,27 +62,26 @@ def run(args: argparse.Namespace, model_name: str, n: int, seed: int) -> list:
     # Each member's learned reward at a = 0 (the paper's top row), through the wrapper's own input
     # processing, so the MLP sees normalised inputs and the symbolic model raw ones; the best
     # elite's normalised MSE against the true law on s in [-6, 6] measures extrapolation.
+    grid = S_PLOT[:, None].astype(np.float32)
     with torch.no_grad():
-        grid = torch.tensor(S_PLOT[:, None], dtype=torch.float32)
-        member_out = model.model.forward(model._get_model_input(grid, torch.zeros_like(grid)),
+        member_out = model.model.forward(_common.model_inputs(model, grid, np.zeros_like(grid)),
                                          use_propagation=False)[0]
     inside = np.abs(S_PLOT) <= 6
     best = member_out[model.model.elite_models[0], :, -1].double().numpy()[inside]
     true = toy_1d_reward(S_PLOT[inside])
     extrapolation = float(np.mean((best - true) ** 2) / np.var(true))
     rows, episodes = [], []
-    for episode in range(args.eval_episodes):
+    for episode in range(m.eval_episodes):
         states, rewards = _common.run_episode(env, agent, seed=10_000 + 100 * seed + episode)
         best_return = optimal(states[0])
         episodes.append({"states": states, "rewards": rewards, "return": sum(rewards), "optimal": best_return})
-        rows.append({"model": model_name, "random_transitions": n, "seed": seed, "episode": episode,
+        rows.append({"model": model_name, "random_transitions": n, "seed": int(seed), "episode": episode,
                      "start_state": states[0], "episode_return": sum(rewards), "optimal_return": best_return,
                      "fraction_of_optimal": sum(rewards) / best_return, "reward_nmse_extrapolation": extrapolation,
                      "train_s": round(train_s, 2)})
-        print(rows[-1], flush=True)
     data = buffer.get_all()
-    (args.out / "curves" / f"{model_name}_{n}_seed{seed}.json").write_text(json.dumps({
-        "model": model_name, "random_transitions": n, "seed": seed,
+    write_atomically(_sweep.out_dir(cfg) / "curves" / f"{model_name}_{n}_seed{seed}.json", json.dumps({
+        "model": model_name, "random_transitions": n, "seed": int(seed),
         "elites": [int(e) for e in model.model.elite_models],
         "member_reward": member_out[..., -1].double().cpu().numpy().round(4).tolist(),
         "train_next_s": data.next_obs[:, 0].round(4).tolist(), "train_r": data.rewards.round(4).tolist(),
@@ -115,7 +94,8 @@ def plot(out: pathlib.Path, png: pathlib.Path, seed: int) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    runs = sorted(out.glob(f"curves/*_seed{seed}.json"), key=lambda p: (-json.loads(p.read_text())["random_transitions"], p.name))
+    runs = sorted(out.glob(f"curves/*_seed{seed}.json"),
+                  key=lambda p: (-json.loads(p.read_text())["random_transitions"], p.name))
     if not runs:
         print("no runs to plot")
         return
@@ -142,44 +122,29 @@ def plot(out: pathlib.Path, png: pathlib.Path, seed: int) -> None:
     axes[1, 0].set_ylabel("true reward")
     fig.tight_layout()
     fig.savefig(png)
+    plt.close(fig)
     print(f"wrote {png}")
 
 
-def summarise(csv_file: pathlib.Path, md: pathlib.Path) -> None:
-    """Fraction of the optimal return per model and data size, over all evaluation episodes."""
-    rows = _common.read_rows(csv_file)
+def summarise(rows: List[Dict], out: pathlib.Path) -> None:
+    """``toy_mdp.png`` (seed 0's runs) and ``toy_mdp_summary.md``: the fraction of the optimal
+    return per model and data size, over all evaluation episodes."""
+    plot(out, out / "toy_mdp.png", seed=PLOT_SEED)
     table = []
     for model in sorted({r["model"] for r in rows}):
-        for n in sorted({int(r["random_transitions"]) for r in rows if r["model"] == model}, reverse=True):
-            sel = [r for r in rows if r["model"] == model and int(r["random_transitions"]) == n]
+        for n in sorted({int(r["random_transitions"]) for r in _sweep.cells(rows, model=model)}, reverse=True):
+            sel = _sweep.cells(rows, model=model, random_transitions=n)
             per_seed = {r["seed"]: r.get("reward_nmse_extrapolation") for r in sel}
-            nmse = [float(v) for v in per_seed.values() if v not in (None, "")]
+            nmse = [float(v) for v in per_seed.values() if v is not None]
             table.append([model, n, len(per_seed),
                           _common.median_range([float(r["fraction_of_optimal"]) for r in sel], "{:.3f}"),
                           _common.median_range(nmse, "{:.1e}")])
     text = _common.markdown_table(["model", "random transitions", "seeds",
                                    "fraction of optimal: median [min, max] over episodes",
                                    "reward NMSE on s in [-6, 6], a = 0 (best elite, per seed)"], table)
-    md.write_text(text)
+    (out / "toy_mdp_summary.md").write_text(text)
     print(text)
 
 
-def main() -> None:
-    args = parse_args()
-    csv_path = args.out / "toy_mdp.csv"
-    if not args.plot_only:
-        torch.set_num_threads(args.torch_threads)
-        print(f"torch threads {torch.get_num_threads()}")
-        (args.out / "curves").mkdir(parents=True, exist_ok=True)
-        done = {(r["model"], int(r["random_transitions"]), int(r["seed"])) for r in _common.read_rows(csv_path)}
-        for model_name in args.models:
-            for n in args.random_transitions:
-                for seed in args.seeds:
-                    if (model_name, n, seed) not in done:
-                        _common.append_rows(csv_path, run(args, model_name, n, seed), FIELDS)
-    plot(args.out, args.out / "toy_mdp.png", seed=0)
-    summarise(csv_path, args.out / "toy_mdp_summary.md")
-
-
 if __name__ == "__main__":
-    main()
+    _sweep.main("toy_mdp", measure)

@@ -20,7 +20,7 @@ import sympy
 import torch
 
 import _common
-from mbrl_symbolic.equations import to_sympy
+from mbrl_symbolic.algebra import to_sympy
 from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.envs.toy_1d import toy_1d_reward
 from mbrl_symbolic.fitting import FitSettings, fit_output

@@ -7,10 +7,23 @@ from typing import List, Optional
 
 import numpy as np
 import torch
+from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
 from mbrl_symbolic.envs import Toy1DEnv
 from mbrl_symbolic.expression import ARITY, OPERATORS
+
+# Hypothesis profiles. `ci` (the default, `make test`) draws the same examples on every run, so a
+# red CI means the code changed, never the draw; no deadline and no too_slow health check, since
+# these 2-core machines are shared and wall time is no property of the code. `fuzz` (`make fuzz`)
+# draws new examples each run and keeps failures in .hypothesis/ to replay them first. Choose
+# with HYPOTHESIS_PROFILE=fuzz or pytest --hypothesis-profile=fuzz (which wins). A test's own
+# @settings (max_examples, suppress_health_check) wins over both; the pinned @example cases run
+# under both. A failure prints its @reproduce_failure blob.
+settings.register_profile("ci", derandomize=True, database=None, deadline=None, print_blob=True, max_examples=100,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("fuzz", derandomize=False, deadline=None, print_blob=True, max_examples=1000)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 # Planning batches in tests are small; one thread keeps the 2-core CI machine predictable.
 torch.set_num_threads(1)
@@ -54,7 +67,8 @@ def run_cli(args: List[str], cwd: Path, timeout: int = 600, pythonpath: Optional
             ) -> subprocess.CompletedProcess:
     """Runs the installed console entry point as a user would, in a fresh process (with
     ``pythonpath`` on its path, for targets defined by the tests)."""
-    env = dict(os.environ, HYDRA_FULL_ERROR="1")
+    # Without HYDRA_FULL_ERROR: the CLI must set what it needs itself.
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
     if pythonpath is not None:
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(pythonpath), env.get("PYTHONPATH")]))
     return subprocess.run(

@@ -69,7 +69,7 @@ class FailingRegressor(SINDyRegressor):
 def test_a_failing_fit_is_one_clear_error_and_nothing_is_half_updated(backend, kill, message):
     regressor = {"_target_": "test_backends.FailingRegressor", "kill": kill}
     ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=regressor, ensemble_size=2,
-                           fit_backend=backend, n_jobs=2, obs_names=["s"], act_names=["a"])
+                           backend={"name": backend, "n_jobs": 2}, variables={"obs_names": ["s"], "act_names": ["a"]})
     before = ens.get_extra_state()
     rows = _data(60, 2)
     ens.update(torch.tensor(np.stack([r[0][:40] for r in rows])), target=torch.tensor(np.stack([r[1][:40] for r in rows])))
@@ -90,7 +90,7 @@ def test_a_law_that_still_holds_is_kept_with_refitted_constants_and_not_searched
         return torch.tensor(x), torch.tensor(np.stack([0.5 * x[..., 1], x[..., 0] * x[..., 1]], -1))
 
     ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=counting, ensemble_size=2,
-                           reuse_tolerance=1.0)
+                           reuse={"tolerance": 1.0})
     CountingSINDy.fits = 0
     x, y = rows(40)
     ens.update(x, target=y)
@@ -150,3 +150,17 @@ def test_the_progress_bar_counts_the_fits(capsys):
     assert "symbolic fit 1" in capsys.readouterr().err
     fit_round(_data(40, 2), settings, seed=0, round_index=0)  # not a terminal: quiet
     assert "symbolic fit" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("backend", ["serial", "processes"])
+def test_a_small_round_time_limit_gives_each_fit_a_whole_second_not_zero(backend):
+    # 2 s for 8 fits is a quarter second each: floored to 0, every search stopped after one piece
+    # and counted as stopped by the limit, however fast it was.
+    settings = FitSettings(omegaconf.OmegaConf.create(SEARCH))
+    runner = make_backend(backend, 2)
+    try:
+        result = fit_round(_data(members=4), settings, seed=3, round_index=0, time_limit=2, backend=runner)
+    finally:
+        runner.close()
+    slow = sum(seconds >= 1 for row in result.fit_seconds for seconds in row)
+    assert result.time_bound_fits <= slow < 8

@@ -6,7 +6,7 @@ import torch
 from hypothesis import HealthCheck, example, given, settings
 
 from conftest import random_trees
-from mbrl_symbolic.equations import from_sympy, simplified, size, to_sympy
+from mbrl_symbolic.algebra import from_sympy, simplified, size, to_sympy
 from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import compact
@@ -73,3 +73,22 @@ def test_a_divisor_that_crosses_zero_in_the_planners_box_is_a_pole():
     outside = Expression((("div",), ("var", 0), ("sub",), ("var", 1), ("const", 3.0)), 2)  # zero at x1 = 3
     analytic = Expression((("aq",), ("var", 0), ("var", 1)), 2)
     assert has_pole(crossing, box, seed=0) and not has_pole(outside, box, seed=0) and not has_pole(analytic, box, seed=0)
+
+
+@pytest.mark.parametrize("exponent, nodes", [
+    (2.0, [("square",), ("var", 0)]),
+    (3.0, [("mul",), ("var", 0), ("square",), ("var", 0)]),
+    (0.5, [("sqrt",), ("var", 0)]),
+    (-1.0, [("div",), ("const", 1.0), ("var", 0)]),
+    (-0.5, [("div",), ("const", 1.0), ("sqrt",), ("var", 0)]),
+    (1.0, [("var", 0)]),
+    (2.5, [("pow",), ("var", 0), ("const", 2.5)]),
+])
+def test_float_exponents_with_an_operator_form_are_read_as_exact_ones(exponent, nodes):
+    # sympy keeps x**2.0 (Float(2.0) == 2 is False): a pow whose exponent a refit would move off 2
+    assert list(from_sympy(sympy.Pow(X[0], sympy.Float(exponent)), X).nodes) == nodes
+
+
+def test_a_constant_integer_exponent_becomes_an_operator_in_the_canonical_form():
+    e = Expression((("pow",), ("var", 0), ("add",), ("const", 1.0), ("const", 1.0)), 3)  # x0 ** (1 + 1)
+    assert simplified(e).nodes == (("square",), ("var", 0))

@@ -10,8 +10,9 @@ from hypothesis import strategies as st
 
 from conftest import TINY_OPERON, random_trees
 from mbrl_symbolic import SymbolicEnsemble
-from mbrl_symbolic.equations import to_sympy
-from mbrl_symbolic.evaluation import CompiledEvaluator, OutputGuard, TracedEvaluator, compile_expression
+from mbrl_symbolic.algebra import to_sympy
+from mbrl_symbolic.evaluation import (CompiledEvaluator, OutputGuard, TracedEvaluator, compile_expression, constant_offsets,
+                                      flat_constants, members_with_constants)
 from mbrl_symbolic.expression import Expression, ExpressionError
 from mbrl_symbolic.regressors import OperonRegressor
 from mbrl_symbolic.regressors.operon import tree_expression
@@ -210,3 +211,17 @@ def test_on_other_devices_every_member_runs_and_one_gather_picks():
     x = torch.empty(8, 3, device="meta")
     out = evaluator.routed([0, 2], x, torch.zeros(0, device="meta"), torch.zeros(8, dtype=torch.int64, device="meta"))
     assert out.shape == (8, 2) and out.device.type == "meta"
+
+
+def test_the_flat_constant_vector_is_laid_out_member_by_member_and_output_by_output():
+    a = Expression((("add",), ("const", 1.0), ("mul",), ("const", 2.0), ("var", 0)), 1)
+    b = Expression((("var", 0),), 1)
+    c = Expression((("const", 3.0),), 1)
+    members = [[a, b], [c, a]]
+    assert constant_offsets(members) == [[0, 2], [2, 3]]
+    assert flat_constants(members) == [1.0, 2.0, 3.0, 1.0, 2.0]
+    moved = members_with_constants(members, [10.0, 20.0, 30.0, 40.0, 50.0])
+    assert [[e.constants for e in row] for row in moved] == [[[10.0, 20.0], []], [[30.0], [40.0, 50.0]]]
+    assert moved[1][1].nodes[2] == ("mul",)  # the structure stays
+    with pytest.raises(ValueError, match="4 values for 5 constants"):
+        members_with_constants(members, [1.0] * 4)

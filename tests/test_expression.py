@@ -77,3 +77,30 @@ def test_subtrees_and_denominators():
                     ("var", 0)), 2)
     assert e.subtree(1).nodes == (("div",), ("var", 0), ("sub",), ("var", 1), ("const", 2.0))
     assert [d.nodes for d in e.denominators()] == [(("sub",), ("var", 1), ("const", 2.0)), (("var", 0),)]
+
+
+def test_the_fold_sees_each_constant_with_its_index_in_prefix_order():
+    # 2.0 * x0 - (0.5 + x1): constants 2.0 (index 0) and 0.5 (index 1)
+    e = Expression((("sub",), ("mul",), ("const", 2.0), ("var", 0), ("add",), ("const", 0.5), ("var", 1)), 2)
+    text = e.fold(var=lambda j: f"x{j}", const=lambda k, value: f"c{k}={value:g}",
+                  unary=lambda op, a: f"{op}({a})", binary=lambda op, a, b: f"{op}({a}, {b})")
+    assert text == "sub(mul(c0=2, x0), add(c1=0.5, x1))"
+    assert e.fold(var=lambda j: [("var", j)], const=lambda k, value: [("const", value)],
+                  unary=lambda op, a: [(op,)] + a, binary=lambda op, a, b: [(op,)] + a + b) == list(e.nodes)
+
+
+def test_loading_a_model_file_imports_no_regressor_library(tmp_path):
+    from mbrl_symbolic import persistence
+    from mbrl_symbolic.front import FrontEntry
+
+    e = Expression((("mul",), ("const", 0.5), ("var", 0)), 2)
+    state = persistence.ModelState([[e]], [0], [-1.0], [1.0], [0.0], 1, "rows", [[[FrontEntry(e, 3, 0.1)]]],
+                                   [[0.1]], [])
+    path = tmp_path / persistence.MODEL_FNAME
+    path.write_text(json.dumps(persistence.to_document(state, 2, 1)))
+    code = ("import pathlib, sys; from mbrl_symbolic import persistence; "
+            f"state = persistence.from_document(persistence.read_document(pathlib.Path({str(path)!r})), 2, 1, 1); "
+            "print(state.fronts[0][0][0].size, sorted(m for m in ('pyoperon', 'pysindy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "3 []"

@@ -24,19 +24,22 @@ FAST_TOY = ["algorithm.initial_exploration_steps=30", "overrides.num_steps=20", 
 
 # ---------------------------------------------------------------- configuration errors
 @pytest.mark.parametrize("override, message", [
-    ("dynamics_model.ensemble_size=0", "dynamics_model.ensemble_size=0: must be an integer >= 1"),
+    ("dynamics_model.ensemble_size=0", "dynamics_model.ensemble_size must be an integer >= 1, got 0"),
     ("overrides.num_elites=9", "overrides.num_elites=9: more elites than dynamics_model.ensemble_size=7"),
     ("dynamics_model.regressor.allowed_symbols='add,mul,frobnicate'", "unknown symbol(s) 'frobnicate'"),
     ("dynamics_model.regressor._target_=no.such.Regressor", "cannot build no.such.Regressor"),
     ("dynamics_model.regressor._target_=builtins.dict", "has no fit() method"),
     ("dynamics_model.in_size=5", "dynamics_model.in_size=5: this environment needs 2"),
-    ("dynamics_model.regressor.max_evaluations=-1", "max_evaluations must be a positive integer"),
-    ("overrides.cem_population_size=-3", "overrides.cem_population_size=-3"),
-    ("overrides.validation_ratio=1.5", "validation_ratio=1.5: must be a number in [0, 1)"),
+    ("dynamics_model.regressor.max_evaluations=-1", "max_evaluations must be an integer >= 1 or null, got -1"),
+    ("overrides.cem_population_size=-3", "overrides.cem_population_size must be an integer >= 1, got -3"),
+    ("overrides.validation_ratio=1.5", "validation_ratio must be a number in [0, 1), got 1.5"),
     ("dynamics_model.propagation_method=ts_inf", "propagation_method='ts_inf'"),
-    ("torch_num_threads=0", "torch_num_threads=0: must be an integer >= 1"),
+    ("torch_num_threads=0", "torch_num_threads must be an integer >= 1, got 0"),
     ("algorithm.normalize=true", "algorithm.normalize=true: SymbolicEnsemble standardises its inputs itself"),
     ("+dynamics_model.no_such_key=1", "unexpected keyword argument 'no_such_key'"),
+    ("dynamics_model.selection.rule=bogus", "Invalid value 'bogus', expected one of [one_se, best, bic, mdl]"),
+    ("dynamics_model=symbolicc", "Could not find 'dynamics_model/symbolicc'"),
+    ("dynamics_model.budget.search_rows=1", "dynamics_model.budget.search_rows must be an integer >= 2 or null"),
 ])
 def test_bad_configuration_exits_with_one_clear_message(tmp_path, override, message):
     out = run_cli([*FAST_TOY, override], tmp_path)
@@ -120,7 +123,8 @@ def test_fewer_transitions_than_members():
     x = torch.tensor([[0.1, 0.2], [0.3, -0.5], [0.7, 0.1]])
     y = torch.stack([x[:, 1], x[:, 0] * 2], -1)
     ens.update(x.expand(7, 3, 2), target=y.expand(7, 3, 2))
-    assert torch.isfinite(ens.forward(torch.randn(9, 2), use_propagation=False)[0]).all()
+    pred = ens.predict(x.numpy(), clip=False)  # no member has out-of-bag rows: each fits all three
+    assert ens.fit_rounds == 1 and np.allclose(pred, y.numpy(), atol=1e-3)
 
 
 def test_all_rows_non_finite_is_explained():
@@ -227,7 +231,7 @@ def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
     cfg = omegaconf.OmegaConf.load(run_dir / ".hydra" / "config.yaml")
     cfg.device = "cpu"
     model = mbrl.util.common.create_one_dim_tr_model(cfg, (1,), (1,), model_dir=run_dir)
-    assert torch.isfinite(model.model.forward(torch.randn(4, 2), use_propagation=False)[0]).all()
+    assert model.model.fit_rounds >= 1 and np.isfinite(model.model.predict(np.zeros((4, 2)), clip=False)).all()
     buffer = mbrl.util.common.create_replay_buffer(cfg, (1,), (1,), load_dir=run_dir)
     assert buffer.num_stored >= 30
     json.loads((run_dir / "equations.json").read_text())

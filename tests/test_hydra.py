@@ -65,7 +65,7 @@ SELECTS = {
     ("dynamics_model", "symbolic"): {"dynamics_model._target_": "mbrl_symbolic.SymbolicEnsemble",
                                      "dynamics_model.regressor._target_": "mbrl_symbolic.regressors.OperonRegressor"},
     ("dynamics_model", "symbolic_gaussian"): {"dynamics_model._target_": "mbrl_symbolic.SymbolicEnsemble",
-                                              "dynamics_model.noise_model": "auto", "dynamics_model.deterministic": False},
+                                              "dynamics_model.noise.model": "auto"},
     ("dynamics_model", "sindy"): {"dynamics_model._target_": "mbrl_symbolic.SymbolicEnsemble",
                                   "dynamics_model.regressor._target_": "mbrl_symbolic.regressors.SINDyRegressor"},
     ("overrides", "pets_toy_1d"): {"overrides.env": "toy_1d", "overrides.env_cfg._target_": "mbrl_symbolic.envs.Toy1DEnv"},
@@ -113,13 +113,52 @@ def test_cli_defaults_are_symbolic_pets_on_toy_1d():
     (["overrides=pets_inv_pendulum"], ["x", "theta", "x_dot", "theta_dot"], ["force"]),
     (["overrides=pets_toy_1d"], ["s"], ["a"]),
     (["overrides=pets_hopper"], [f"obs_{i}" for i in range(11)], [f"act_{i}" for i in range(3)]),  # no table entry
-    (["overrides=pets_cartpole", "+overrides.obs_names=[p,v,a,w]", "+overrides.act_names=[u]"],
-     ["p", "v", "a", "w"], ["u"]),
+    (["overrides=pets_cartpole", "dynamics_model.variables.obs_names=[p,v,a,w]",
+      "dynamics_model.variables.act_names=[u]"], ["p", "v", "a", "w"], ["u"]),
 ])
 def test_equations_use_the_environments_variable_names(overrides, obs, act):
     cfg = mbrl_main_cfg("dynamics_model=symbolic", *overrides)
     env, model, _ = build_pets_parts(cfg)
     assert model.model.obs_names == obs and model.model.act_names == act
+
+
+def test_per_environment_settings_come_from_symbolic_overrides_and_the_command_line_wins(tmp_path):
+    toy = plugin_cfg("overrides=pets_toy_1d").dynamics_model.regressor
+    assert "exp" in toy.allowed_symbols and "exp" not in plugin_cfg("overrides=pets_cartpole").dynamics_model.regressor.allowed_symbols
+    mine = plugin_cfg("overrides=pets_toy_1d", "dynamics_model.regressor.allowed_symbols='add,mul,constant,variable'")
+    assert mine.dynamics_model.regressor.allowed_symbols == "add,mul,constant,variable"
+    # Operon's per-environment keys reach neither another regressor nor a preset that states its own.
+    assert "allowed_symbols" not in plugin_cfg("overrides=pets_toy_1d", "dynamics_model=sindy").dynamics_model.regressor
+    paper = plugin_cfg("overrides=pets_toy_1d", "symbolic_regressor=operon_paper").dynamics_model.regressor
+    assert paper.allowed_symbols == "add,sub,mul,div,sin,cos,pow,constant,variable"
+    # A user's own file for the model's keys, on their search path.
+    (tmp_path / "symbolic_overrides").mkdir()
+    (tmp_path / "symbolic_overrides" / "pets_cartpole.yaml").write_text(
+        "# @package dynamics_model\nmultistep:\n  horizon: 3\nselection:\n  rule: bic\n")
+    search = f"hydra.searchpath=[file://{tmp_path}]"
+    cfg = plugin_cfg("overrides=pets_cartpole", search, "dynamics_model.selection.rule=best").dynamics_model
+    assert cfg.multistep.horizon == 3 and cfg.selection.rule == "best"
+    assert plugin_cfg("overrides=pets_toy_1d", search).dynamics_model.multistep.horizon == 1
+
+
+@pytest.mark.parametrize("override, problem", [
+    ("dynamics_model.selection.rule=bogus", "Invalid value 'bogus', expected one of [one_se, best, bic, mdl]"),
+    ("dynamics_model.budget.search_rowz=3", "dynamics_model.budget.search_rowz"),
+    ("dynamics_model.backend.n_jobs=two", "Value 'two' of type 'str' could not be converted to Integer"),
+])
+def test_hydra_checks_names_types_and_choices_against_the_structured_config(override, problem):
+    with pytest.raises(hydra.errors.ConfigCompositionException) as error:
+        plugin_cfg(override)
+    assert problem in str(error.value) + str(error.value.__cause__)
+
+
+def test_release_0_1_override_names_still_work_with_a_deprecation_message():
+    cfg = mbrl_main_cfg("dynamics_model=symbolic", "overrides=pets_toy_1d", "++overrides.symbolic_model_selection=best",
+                        "++overrides.symbolic_population_size=77", "+overrides.obs_names=[p]")
+    with pytest.warns(DeprecationWarning, match="overrides.symbolic_model_selection is deprecated.*selection.rule"):
+        env, model, _ = build_pets_parts(cfg)
+    ens = model.model
+    assert ens.settings.selection == "best" and ens.regressor_cfg.population_size == 77 and ens.obs_names == ["p"]
 
 
 def test_sindy_swaps_only_the_regressor():

@@ -1,14 +1,19 @@
 """The plugin as installed: a non-editable build, its config files, its console script, and the
 one clear error a broken stack gets."""
+import ast
 import os
 import re
 import shutil
 import subprocess
 import sys
 import sysconfig
+from importlib import metadata
 from pathlib import Path
+from typing import Dict
 
 import pytest
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
 
 import mbrl_symbolic
 from mbrl_symbolic import _compat
@@ -76,3 +81,52 @@ def test_missing_package_is_reported(monkeypatch):
     monkeypatch.setattr(_compat.metadata, "version", fake)
     with pytest.raises(_compat.IncompatibleStackError, match="mbrl is not installed"):
         _compat.check_stack()
+
+
+# mbrl is installed with `pip install --no-deps mbrl==0.2.0` and deliberately not declared
+# (pyproject.toml says why); the import checks in mbrl_symbolic._compat name it instead.
+UNDECLARED_BY_DESIGN = {"mbrl"}
+
+
+def _third_party_imports() -> Dict[str, Dict[str, bool]]:
+    """``{top-level module: {source file: imported at module level}}`` for the shipped sources."""
+    found: Dict[str, Dict[str, bool]] = {}
+    for path in sorted([*(REPO / "mbrl_symbolic").rglob("*.py"), *(REPO / "hydra_plugins").rglob("*.py")]):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        in_function = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+                       for n in ast.walk(f)}
+        source = str(path.relative_to(REPO))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names = [node.module]
+            else:
+                continue
+            for top in {name.split(".")[0] for name in names} - set(sys.stdlib_module_names) - {"mbrl_symbolic"}:
+                where = found.setdefault(top, {})
+                where[source] = where.get(source, False) or id(node) not in in_function
+    return found
+
+
+def test_every_third_party_import_is_declared():
+    # What pip installs for `pip install mbrl-symbolic` is the installed wheel's Requires-Dist:
+    # a module imported on import must come from a base requirement; one imported inside a
+    # function (an optional backend such as ray) may come from an extra.
+    base, extras = set(), set()
+    for line in metadata.requires("mbrl-symbolic") or []:
+        req = Requirement(line)
+        (extras if req.marker is not None and "extra" in str(req.marker) else base).add(canonicalize_name(req.name))
+    distributions = metadata.packages_distributions()
+    missing = []
+    for module, files in _third_party_imports().items():
+        dists = {canonicalize_name(d) for d in distributions.get(module, [])}
+        assert dists, f"{module} (imported in {sorted(files)}) belongs to no installed distribution"
+        if dists & UNDECLARED_BY_DESIGN:
+            continue
+        at_import = sorted(f for f, top in files.items() if top)
+        if at_import and not dists & base:
+            missing.append(f"{module} ({'/'.join(sorted(dists))}), imported on import by {at_import}")
+        elif not dists & (base | extras):
+            missing.append(f"{module} ({'/'.join(sorted(dists))}), imported in {sorted(files)}")
+    assert not missing, "not declared in pyproject.toml [project] dependencies: " + "; ".join(missing)

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -31,12 +32,12 @@ def toy_batch(n: int, members: int):
 
 def ensemble(regressor, members=2, **kwargs):
     return SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=regressor, ensemble_size=members,
-                            num_elites=1, **kwargs)
+                            **kwargs)
 
 
 def test_a_round_ends_within_its_time_limit():
     limit = 3.0
-    ens = ensemble(ENDLESS_OPERON, members=1, fit_time_limit=limit)
+    ens = ensemble(ENDLESS_OPERON, members=1, budget={"fit_time_limit": limit})
     x, y = toy_batch(200, 1)
     ens.update(x, target=y)
     start = time.perf_counter()
@@ -45,13 +46,15 @@ def test_a_round_ends_within_its_time_limit():
     # Margin: Operon checks its clock once per generation, and each later fit gets at least one.
     assert wall < limit + 1.5, wall
     assert ens.fit_rounds == 1 and ens.time_bound_fits >= 1
-    out = ens.forward(torch.randn(16, 2), use_propagation=False)[0]
-    assert torch.isfinite(out).all()
+    # What the stopped searches found is a model: finite on its own and close on the training rows.
+    raw = ens.predict(x[0].numpy(), clip=False)
+    assert np.isfinite(raw).all()
+    assert ((raw[0] - y[0].numpy()) ** 2).mean(0)[0] < 0.1 * y[0].numpy().var(0)[0]
 
 
 def test_a_limit_that_does_not_bind_changes_nothing():
     def equations(limit):
-        ens = ensemble(TINY_OPERON, fit_time_limit=limit)
+        ens = ensemble(TINY_OPERON, budget={"fit_time_limit": limit})
         x, y = toy_batch(80, 2)
         ens.update(x, target=y)
         ens.forward(torch.zeros(1, 2), use_propagation=False)
@@ -61,15 +64,15 @@ def test_a_limit_that_does_not_bind_changes_nothing():
     assert equations(None) == equations(1000.0)
 
 
-@pytest.mark.parametrize("limit", [-1, 0, float("nan"), float("inf"), "10", True])
+@pytest.mark.parametrize("limit", [-1, 0, float("nan"), float("inf"), "ten", True])
 def test_bad_time_limits_are_explained(limit):
-    with pytest.raises(ConfigError, match="fit_time_limit must be a positive number of seconds"):
-        ensemble(TINY_OPERON, fit_time_limit=limit)
+    with pytest.raises(ConfigError, match="budget.*fit_time_limit"):
+        ensemble(TINY_OPERON, budget={"fit_time_limit": limit})
 
 
 def test_a_regressor_without_max_time_fits_unbounded_and_says_so(caplog):
     sindy = {"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 2, "n_frequencies": 1}
-    ens = ensemble(sindy, fit_time_limit=5)
+    ens = ensemble(sindy, budget={"fit_time_limit": 5})
     assert ens.fit_time_limit is None
     assert "fit_time_limit=5 is not applied" in caplog.text
 

@@ -61,7 +61,7 @@ def _cartpole_rows(n, seed=0):
 def _ensemble(**kwargs):
     counting = {"_target_": "test_symbolic_ensemble.CountingSINDy", "degree": 2, "n_frequencies": 1}
     return SymbolicEnsemble(in_size=5, out_size=4, device="cpu", regressor=counting, ensemble_size=2,
-                            learned_rewards=False, env="cartpole_continuous", **kwargs)
+                            variables={"learned_rewards": False, "env": "cartpole_continuous"}, priors=kwargs)
 
 
 def test_known_outputs_are_not_searched_and_read_as_written():
@@ -76,7 +76,7 @@ def test_known_outputs_are_not_searched_and_read_as_written():
 
 
 def test_known_structures_get_their_constants_refitted():
-    ens = _ensemble(known_equations={"x": "x + 0.01*x_dot"}, known_equations_mode="refit")
+    ens = _ensemble(known_equations={"x": "x + 0.01*x_dot"}, known_mode="refit")
     x, y = _cartpole_rows(40)
     ens.update(x, target=y)
     assert str(ens.equations(digits=6)[0]) == "Eq(x', x + 0.02*x_dot)"
@@ -86,8 +86,9 @@ def test_a_suggested_equation_joins_the_candidates():
     operon = {"_target_": "mbrl_symbolic.regressors.OperonRegressor", "allowed_symbols": "add,mul,constant,variable",
               "population_size": 20, "generations": 2, "max_evaluations": 100, "objectives": ["r2", "length"],
               "n_threads": 1, "max_length": 5}
-    ens = SymbolicEnsemble(in_size=5, out_size=4, device="cpu", regressor=operon, ensemble_size=2, learned_rewards=False,
-                           env="cartpole_continuous", seed_equations={"theta_dot": ["theta_dot + 0.9*sin(theta) + 0.1*force"]})
+    ens = SymbolicEnsemble(in_size=5, out_size=4, device="cpu", regressor=operon, ensemble_size=2,
+                           variables={"learned_rewards": False, "env": "cartpole_continuous"},
+                           priors={"seed_equations": {"theta_dot": ["theta_dot + 0.9*sin(theta) + 0.1*force"]}})
     x, y = _cartpole_rows(200)
     ens.update(x, target=y)  # a search this small cannot find sin(theta); the suggestion can, refitted
     assert str(ens.equations(digits=4)[3]) == "Eq(theta_dot', 0.3*force + theta_dot + 1.0*sin(theta))"
@@ -104,7 +105,7 @@ def test_bad_known_equations_are_configuration_errors(given, message):
 
 
 def test_a_hostile_equation_on_the_command_line_stops_the_run_with_one_message(tmp_path):
-    out = run_cli([*FAST_TOY_ARGS, "+overrides.known_equations={s: \"__import__('os').system('touch PWNED')\"}"],
+    out = run_cli([*FAST_TOY_ARGS, "dynamics_model.priors.known_equations={s: \"__import__('os').system('touch PWNED')\"}"],
                   tmp_path)
     text = out.stdout + out.stderr
     assert out.returncode == 2, text[-2000:]
@@ -161,3 +162,15 @@ def test_rollout_constants_are_kept_only_where_the_out_of_bag_one_step_error_hol
     guarded = fit_round(data, tuning, seed=0, round_index=0)
     assert [[e.to_json() for e in row] for row in guarded.members] == \
         [[e.to_json() for e in row] for row in one_step.members]
+
+
+@pytest.mark.parametrize("exponent", ["2", "3", "4", "0.5", "-1", "-2", "-3", "-4", "-0.5", "1", "2.5", "-5"])
+def test_written_powers_are_read_as_the_sympy_forms_are(exponent):
+    import sympy
+
+    from mbrl_symbolic.algebra import from_sympy
+
+    symbols = sympy.symbols("x0:5", real=True)
+    expected = from_sympy(sympy.Pow(symbols[0], sympy.Rational(exponent)), symbols)
+    assert parse(f"x ** {exponent}", NAMES) == expected
+    assert parse(f"x ** ({exponent})", NAMES) == expected

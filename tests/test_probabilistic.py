@@ -13,7 +13,7 @@ from conftest import TINY_OPERON, run_cli
 from mbrl_symbolic import SymbolicEnsemble
 from mbrl_symbolic.checks import ConfigError
 from mbrl_symbolic.envs import ProcessNoise, Toy1DEnv
-from mbrl_symbolic.fitting.noise import LOG_CHI2_BIAS, fit_noise
+from mbrl_symbolic.fitting.noise_model import LOG_CHI2_BIAS, fit_noise
 
 SEARCH = dict(TINY_OPERON, objectives=["r2", "length"], max_evaluations=6000, chunks=2)
 
@@ -29,8 +29,8 @@ def _noisy_rows(n=300, members=3, seed=0):
 
 @pytest.fixture(scope="module")
 def noisy():
-    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=SEARCH, ensemble_size=3, noise_model="auto",
-                           deterministic=False, obs_names=["s"], act_names=["a"])
+    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=SEARCH, ensemble_size=3, noise={"model": "auto"},
+                           variables={"obs_names": ["s"], "act_names": ["a"]})
     ens.update(*_noisy_rows()[:1], target=_noisy_rows()[1])
     ens.forward(torch.zeros(1, 2))
     return ens
@@ -69,8 +69,7 @@ def test_equations_and_files_carry_the_noise(noisy, tmp_path):
     report = json.loads((tmp_path / "equations.json").read_text())
     assert report["members"][0]["noise"]["s'"].startswith("N(0, 0.0")
     assert "noise of s'" in (tmp_path / "equations.md").read_text()
-    fresh = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=SEARCH, ensemble_size=3, noise_model="auto",
-                             deterministic=False)
+    fresh = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=SEARCH, ensemble_size=3, noise={"model": "auto"})
     fresh.load(tmp_path)
     x = torch.randn(6, 2)
     for a, b in zip(fresh.forward(x, use_propagation=False), noisy.forward(x, use_propagation=False)):
@@ -87,9 +86,8 @@ def test_a_constant_noise_model_is_the_residuals_mean_square_and_auto_keeps_it_f
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"noise_model": "gaussian", "deterministic": False}, "noise_model='gaussian'"),
-    ({"noise_model": "auto", "deterministic": True}, "does not fit noise_model"),
-    ({"deterministic": False}, "does not fit noise_model"),
+    ({"noise": {"model": "gaussian"}}, "noise.*gaussian.*constant, heteroscedastic, auto"),
+    ({"noise": {"modle": "auto"}}, "noise.*modle"),
 ])
 def test_noise_settings_are_checked(kwargs, message):
     with pytest.raises(ConfigError, match=message):

@@ -7,8 +7,8 @@ from conftest import TINY_OPERON
 from mbrl_symbolic.checks import ConfigError
 from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression
-from mbrl_symbolic.regressors import (FrontEntry, OperonRegressor, SINDyRegressor, check_regressor, fitted_expression,
-                                      select_from_front)
+from mbrl_symbolic.front import FrontEntry, select_from_front
+from mbrl_symbolic.regressors import OperonRegressor, SINDyRegressor, check_regressor, fitted_expression
 
 
 def test_sindy_adapter_recovers_a_sparse_law():
@@ -46,11 +46,11 @@ def test_an_estimator_without_an_expression_is_explained():
 
 @pytest.mark.parametrize("node, message", [
     (dict(TINY_OPERON, allowed_symbols="add,mul,frobnicate"), "unknown symbol.*'frobnicate'"),
-    (dict(TINY_OPERON, population_size=0), "population_size must be a positive integer"),
-    (dict(TINY_OPERON, optimizer_iterations=-1), "optimizer_iterations must be a non-negative integer"),
+    (dict(TINY_OPERON, population_size=0), "population_size must be an integer >= 1"),
+    (dict(TINY_OPERON, optimizer_iterations=-1), "optimizer_iterations must be an integer >= 0"),
     (dict(TINY_OPERON, no_such_key=1), "unexpected keyword argument 'no_such_key'"),
-    (dict(TINY_OPERON, row_evaluations=-1), "row_evaluations must be a positive number"),
-    (dict(TINY_OPERON, chunks=0), "chunks must be a positive integer"),
+    (dict(TINY_OPERON, row_evaluations=-1), "row_evaluations must be a number > 0 or null"),
+    (dict(TINY_OPERON, chunks=0), "chunks must be an integer >= 1"),
     (dict(TINY_OPERON, warm_start=True), "warm_start is set by OperonRegressor itself"),
     ({"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 0}, "SINDyRegressor needs degree >= 1"),
     ({"_target_": "no.such.Regressor"}, "cannot build no.such.Regressor"),

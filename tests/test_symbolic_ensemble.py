@@ -38,7 +38,7 @@ def make_model(regressor=None, ensemble_size=4, propagation="random_model", seed
     ensemble = SymbolicEnsemble(
         in_size=2, out_size=2, device="cpu", regressor=regressor or TINY_OPERON,
         ensemble_size=ensemble_size, propagation_method=propagation, seed=seed,
-        obs_names=["s"], act_names=["a"], num_elites=num_elites)
+        variables={"obs_names": ["s"], "act_names": ["a"]}, reuse={"tolerance": None})
     return mbrl.models.OneDTransitionRewardModel(
         ensemble, target_is_delta=True, normalize=False, learned_rewards=True, num_elites=num_elites)
 
@@ -257,9 +257,10 @@ def test_runs_on_cuda_and_refits_there():
 ])
 def test_equations_know_which_outputs_are_deltas(target_is_delta, no_delta_list, expected):
     ens = _constant_members(SymbolicEnsemble(in_size=3, out_size=2, device="cpu", regressor=TINY_OPERON,
-                                             ensemble_size=2, learned_rewards=False, obs_names=["x", "v"],
-                                             act_names=["f"], target_is_delta=target_is_delta,
-                                             no_delta_list=no_delta_list), [1, 0])
+                                             ensemble_size=2, variables=dict(
+                                                 learned_rewards=False, obs_names=["x", "v"], act_names=["f"],
+                                                 target_is_delta=target_is_delta, no_delta_list=no_delta_list)),
+                            [1, 0])
     eqs = ens.equations()  # the best elite, member 1: constants 10 and 11
     assert [str(e.lhs) for e in eqs] == ["x'", "v'"]
     assert [str(e.rhs) for e in eqs] == [str(sympy.sympify(t, locals={"x": sympy.Symbol("x", real=True), "v": sympy.Symbol("v", real=True)})) for t in expected]
@@ -267,7 +268,7 @@ def test_equations_know_which_outputs_are_deltas(target_is_delta, no_delta_list,
 
 def test_processed_observations_are_named_as_what_they_are():
     ens = SymbolicEnsemble(in_size=4, out_size=2, device="cpu", regressor=TINY_OPERON, ensemble_size=1,
-                           learned_rewards=False, obs_names=["x", "v"], obs_process_fn="mbrl.env.some_fn")
+                           variables=dict(learned_rewards=False, obs_names=["x", "v"], obs_process_fn="mbrl.env.some_fn"))
     state = ens.get_extra_state()
     state["members"] = [[[["var", 2]], [["var", 3]]]]
     ens.set_extra_state(state)
@@ -276,7 +277,8 @@ def test_processed_observations_are_named_as_what_they_are():
 
 def test_normalised_inputs_are_refused():
     with pytest.raises(ConfigError, match="algorithm.normalize=true"):
-        SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON, normalized_inputs=True)
+        SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON,
+                         variables={"normalized_inputs": True})
 
 
 def test_equations_are_next_state_equations_in_raw_variables(trained):
@@ -333,7 +335,7 @@ def test_create_one_dim_tr_model_loads_a_saved_model(trained, tmp_path):
     cfg = omegaconf.OmegaConf.create({
         "dynamics_model": {"_target_": "mbrl_symbolic.SymbolicEnsemble", "_recursive_": False,
                            "device": "cpu", "ensemble_size": 4, "regressor": TINY_OPERON,
-                           "obs_names": ["s"], "act_names": ["a"]},
+                           "variables": {"obs_names": ["s"], "act_names": ["a"]}},
         "algorithm": {"learned_rewards": True, "target_is_delta": True, "normalize": False},
         "overrides": {"num_elites": 2}})
     loaded = mbrl.util.common.create_one_dim_tr_model(cfg, (1,), (1,), model_dir=tmp_path)
@@ -397,18 +399,18 @@ def test_non_finite_predictions_are_guarded_and_counted(trained):
 
 @pytest.mark.parametrize("kwargs, message", [
     ({"ensemble_size": 0}, "ensemble_size must be an integer >= 1"),
-    ({"num_elites": 9}, "num_elites=9 exceeds"),
     ({"propagation_method": "ts_inf"}, "propagation_method='ts_inf'"),
     ({"regressor": dict(TINY_OPERON, allowed_symbols="add,mul,frobnicate")}, "unknown symbol.*frobnicate"),
     ({"out_size": 5}, "do not describe"),
-    ({"obs_names": ["s", "t"]}, "obs_names must list 1"),
-    ({"obs_names": ["s"], "act_names": ["s"]}, "must not share a name"),
-    ({"output_clip_margin": 0}, "output_clip_margin must be > 0"),
-    ({"fit_time_limit": -1}, "fit_time_limit must be a positive number"),
-    ({"deterministic": False}, "deterministic"),
+    ({"variables": {"obs_names": ["s", "t"]}}, "obs_names must list 1"),
+    ({"variables": {"obs_names": ["s"], "act_names": ["s"]}}, "must not share a name"),
+    ({"evaluator": {"output_clip_margin": 0}}, r"evaluator.output_clip_margin must be a number > 0"),
+    ({"budget": {"fit_time_limit": -1}}, r"budget.fit_time_limit must be a number > 0 or null"),
+    ({"selection": {"rule": "bogus"}}, r"selection.*bogus.*one_se, best, bic, mdl"),
+    ({"budget": {"search_rowz": 3}}, r"budget.*search_rowz"),
 ])
 def test_bad_configuration_is_explained(kwargs, message):
-    args = dict(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON, num_elites=2)
+    args = dict(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON)
     args.update(kwargs)
     with pytest.raises(ConfigError, match=message):
         SymbolicEnsemble(**args)
@@ -427,8 +429,10 @@ def test_non_finite_training_rows_are_dropped_and_counted():
     buffer.add(np.array([np.nan], np.float32), np.array([0.1], np.float32), np.array([0.2], np.float32), 1.0, False, False)
     buffer.add(np.array([0.3], np.float32), np.array([0.1], np.float32), np.array([0.4], np.float32), np.inf, False, False)
     train_round(model, buffer, epochs=1)
-    assert model.model.dropped_rows > 0
-    assert torch.isfinite(model.model.forward(torch.randn(8, 2), use_propagation=False)[0]).all()
+    assert model.model.dropped_rows == 2 * 2  # both bad rows, in both members' samples
+    # The laws themselves, not the guard, are finite, and their band comes from the finite targets only.
+    assert np.isfinite(model.model.predict(np.random.default_rng(0).uniform(-1, 1, (8, 2)), clip=False)).all()
+    assert np.isfinite(model.model.guard.output_high.numpy()).all() and model.model.guard.output_high.abs().max() < 1e3
 
 
 def test_constant_targets_and_a_single_transition_fit_without_search():

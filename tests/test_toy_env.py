@@ -1,10 +1,14 @@
 """The toy 1-D MDP: dynamics, reward, bounds, seeding and gymnasium registration."""
+import os
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import mbrl_symbolic
-from mbrl_symbolic.envs import Toy1DEnv, toy_1d_reward
+from mbrl_symbolic.envs import Toy1DEnv, Toy1DOptimalReturn, toy_1d_reward
 
 
 def test_spaces():
@@ -58,3 +62,33 @@ def test_registered_with_gymnasium():
         steps += 1
         done = term or trunc
     assert steps == 10
+
+
+def test_import_gymnasium_alone_registers_the_toy(tmp_path):
+    # gymnasium loads the plugin's `gymnasium.envs` entry point on its own import: nothing of
+    # mbrl_symbolic is imported first. The installed distribution (not the source tree) is what
+    # a user has, so the child process gets no PYTHONPATH and runs outside the clone.
+    code = ("import sys, gymnasium as gym; env = gym.make('mbrl_symbolic/Toy1D-v0'); env.reset(seed=0); "
+            "env.step(env.action_space.sample()); print(env.spec.max_episode_steps, 'omegaconf' in sys.modules)")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["10", "False"]  # the hook imports none of the plugin's dependencies
+
+
+@pytest.mark.parametrize("s0", [0.3, -1.0, 0.0])
+def test_the_optimal_return_is_exact(s0):
+    """s_k = s0 + (k steps of at most 1) can reach any point of [s0 - k, s0 + k] at step k, and the
+    best point of every such window lies on one feasible path (the farthest integer plus the same
+    small offset): the optimum is the sum of the windows' maxima, found here by a dense scan,
+    independently of the dynamic program."""
+    scan = sum(toy_1d_reward(np.linspace(s0 - k, s0 + k, 400_001)).max() for k in range(1, 11))
+    # On a grid of step h the maxima, flat to second order, are missed by at most (2 pi h)^2 / 2.
+    assert Toy1DOptimalReturn(horizon=10, h=1e-3, reach=12)(s0) == pytest.approx(scan, rel=2e-5)
+
+
+def test_the_optimal_return_refuses_starts_beyond_its_grid():
+    optimum = Toy1DOptimalReturn(horizon=10, h=1e-2)
+    assert optimum(2.0) > optimum(0.0)  # rewards grow away from 0
+    with pytest.raises(ValueError, match="enlarge reach"):
+        optimum(2.5)

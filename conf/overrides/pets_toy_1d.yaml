@@ -11,9 +11,7 @@ overrides:
   # One model update from the 500 random transitions, then one 10-step episode; PETS refits before
   # every episode (freq_train_model), so overrides.num_steps=30 gives the paper's three episodes.
   num_steps: 10
-  # The paper's toy operators, with the pole-free analytic quotient `aq` in place of `div` as in the
-  # plugin's defaults; the search budget is the plugin's default (nothing tuned for this MDP).
-  symbolic_allowed_symbols: add,sub,mul,aq,constant,variable,sin,exp,abs
+  # The symbolic model's own settings for this MDP: conf/symbolic_overrides/operon/pets_toy_1d.yaml.
 
   num_elites: 3
   model_lr: 7.5e-4

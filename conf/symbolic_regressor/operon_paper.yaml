@@ -2,7 +2,7 @@
 # The paper's Operon settings (its appendix A.1 and B.2), for reproducing it on a bigger machine:
 # population 5000, 10000 generations (no evaluation cap), 5 local-search iterations, one objective,
 # the paper's CartPole symbols and its 10 threads. Expect hours per training round on 2 cores;
-# dynamics_model.fit_time_limit (900 s by default) still bounds a round.
+# dynamics_model.budget.fit_time_limit (900 s by default) still bounds a round.
 _target_: mbrl_symbolic.regressors.OperonRegressor
 allowed_symbols: add,sub,mul,div,sin,cos,pow,constant,variable
 objectives: [r2]

@@ -3,12 +3,19 @@
 Every Hydra app then sees the plugin's config groups ahead of its own (``dynamics_model=symbolic``,
 ``overrides=pets_toy_1d``, ``action_optimizer=cem|icem|mppi`` and MBRL-lib's stock groups repaired
 for Hydra 1.3), followed by the groups shipped in the mbrl wheel (``overrides=pets_cartpole``...).
+Importing it stores the symbolic model's structured config in Hydra's ConfigStore, the schema
+``dynamics_model=symbolic`` composes onto (:mod:`mbrl_symbolic.settings`).
 """
 import importlib.util
 import pathlib
 
 from hydra.core.config_search_path import ConfigSearchPath
 from hydra.plugins.search_path_plugin import SearchPathPlugin
+
+from mbrl_symbolic.settings import register_configs
+
+# Hydra imports every search-path plugin before it composes a config: the schema is there in time.
+register_configs()
 
 
 def _config_dir(package: str, *parts: str):

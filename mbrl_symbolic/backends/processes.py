@@ -5,7 +5,7 @@ from typing import Any, Iterator, Sequence, Tuple
 
 from joblib.externals.loky import get_reusable_executor
 
-from .base import Backend, FitError, Job, failure
+from .base import Backend, FitError, FitJob, failure
 
 
 class ProcessesBackend(Backend):
@@ -20,9 +20,9 @@ class ProcessesBackend(Backend):
     def __init__(self, n_jobs: int = 2, address: Any = None):
         self.n_jobs = int(n_jobs)
 
-    def run(self, jobs: Sequence[Job]) -> Iterator[Tuple[int, Any]]:
+    def run(self, jobs: Sequence[FitJob]) -> Iterator[Tuple[int, Any]]:
         executor = get_reusable_executor(max_workers=self.n_jobs, timeout=300)
-        futures = {executor.submit(fn, *args): (index, name) for index, (name, fn, args) in enumerate(jobs)}
+        futures = {executor.submit(job.function, *job.arguments): (index, job.name) for index, job in enumerate(jobs)}
         pending = set(futures)
         try:
             while pending:

@@ -4,7 +4,7 @@ from typing import Any, Iterator, Optional, Sequence, Tuple
 
 from mbrl_symbolic.checks import ConfigError
 
-from .base import Backend, Job, failure
+from .base import Backend, FitJob, failure
 
 
 class RayBackend(Backend):
@@ -21,22 +21,22 @@ class RayBackend(Backend):
         try:
             import ray  # noqa: F401
         except ImportError as error:
-            raise ConfigError("dynamics_model.fit_backend=ray needs Ray: pip install 'ray>=2.9' "
+            raise ConfigError("dynamics_model.backend.name=ray needs Ray: pip install 'ray>=2.9' "
                               "(or pip install 'mbrl-symbolic[ray]').") from error
         self.n_jobs = int(n_jobs)
         self.address = address
         self._remote = {}
 
-    def run(self, jobs: Sequence[Job]) -> Iterator[Tuple[int, Any]]:
+    def run(self, jobs: Sequence[FitJob]) -> Iterator[Tuple[int, Any]]:
         import ray
 
         if not ray.is_initialized():
             kwargs = {"address": self.address} if self.address else {"num_cpus": self.n_jobs}
             ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
         refs = {}
-        for index, (name, fn, args) in enumerate(jobs):
-            remote = self._remote.setdefault(fn, ray.remote(num_cpus=1)(fn))
-            refs[remote.remote(*args)] = (index, name)
+        for index, job in enumerate(jobs):
+            remote = self._remote.setdefault(job.function, ray.remote(num_cpus=1)(job.function))
+            refs[remote.remote(*job.arguments)] = (index, job.name)
         pending = list(refs)
         while pending:
             finished, pending = ray.wait(pending, num_returns=1)

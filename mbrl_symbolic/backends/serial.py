@@ -1,7 +1,7 @@
 """Fits one after another in this process (pyoperon uses its own threads inside each fit)."""
 from typing import Any, Iterator, Sequence, Tuple
 
-from .base import Backend, Job, failure
+from .base import Backend, FitJob, failure
 
 
 class SerialBackend(Backend):
@@ -11,13 +11,15 @@ class SerialBackend(Backend):
         n_jobs, address: ignored (accepted for a common constructor).
     """
 
+    sequential = True
+
     def __init__(self, n_jobs: int = 1, address: Any = None):
         self.n_jobs = 1
 
-    def run(self, jobs: Sequence[Job]) -> Iterator[Tuple[int, Any]]:
-        for index, (name, fn, args) in enumerate(jobs):
+    def run(self, jobs: Sequence[FitJob]) -> Iterator[Tuple[int, Any]]:
+        for index, job in enumerate(jobs):
             try:
-                result = fn(*args)
+                result = job.function(*job.arguments)
             except Exception as error:  # named and re-raised; the round stores nothing
-                raise failure(name, error) from error
+                raise failure(job.name, error) from error
             yield index, result

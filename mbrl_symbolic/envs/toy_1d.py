@@ -6,8 +6,56 @@ import numpy as np
 
 
 def toy_1d_reward(next_state: np.ndarray) -> np.ndarray:
-    """``r = cos(2 pi s') exp(|s'| / 3)``: local optima at every integer, growing away from 0."""
+    """``r = cos(2 pi s') exp(|s'| / 3)``: local optima at every integer, growing away from 0.
+
+    Args:
+        next_state (np.ndarray): positions ``s'``, any shape.
+
+    Returns:
+        np.ndarray: the rewards, the same shape.
+    """
     return np.cos(2.0 * np.pi * next_state) * np.exp(np.abs(next_state) / 3.0)
+
+
+class Toy1DOptimalReturn:
+    """The exact optimal return of a ``horizon``-step episode of :class:`Toy1DEnv` from a start
+    state, by dynamic programming on a grid of step ``h`` over ``[-reach, reach]``.
+
+    ``V_k(s) = max_{|s' - s| <= 1} r(s') + V_{k-1}(s')``; the max over the window is a sliding
+    maximum over the grid, so the table costs one pass per step, once, and a query is one window.
+    On the grid the reward's maxima, flat to second order, are missed by at most
+    ``(2 pi h)^2 / 2`` relative to their value.
+
+    Args:
+        horizon (int): steps per episode (the env's ``max_episode_steps``, 10 in the paper).
+        h (float): the grid step. Defaults to 1e-3.
+        reach (float, optional): the grid's half-width; a start state ``s0`` needs
+            ``|s0| + horizon <= reach``. Defaults to ``horizon + 2`` (starts in [-2, 2]).
+    """
+
+    def __init__(self, horizon: int = 10, h: float = 1e-3, reach: Optional[float] = None):
+        # Imported here, not at the top: gymnasium's make of the toy env imports this module.
+        import scipy.ndimage
+
+        if horizon < 1 or not h > 0:
+            raise ValueError(f"horizon must be >= 1 and h > 0, got {horizon} and {h}.")
+        self.horizon = int(horizon)
+        self.reach = float(horizon + 2 if reach is None else reach)
+        self.grid = np.arange(-round(self.reach / h), round(self.reach / h) + 1) * h
+        window = round(1.0 / h)
+        r = toy_1d_reward(self.grid)
+        self._q = r.copy()  # r(s') + V_{k-1}(s') for the last step k = horizon
+        for _ in range(self.horizon - 1):
+            v = scipy.ndimage.maximum_filter1d(self._q, 2 * window + 1, mode="constant", cval=-np.inf)
+            self._q = r + v
+
+    def __call__(self, s0: float) -> float:
+        """The optimal return from start state ``s0`` (a float), as a float."""
+        if not abs(s0) + self.horizon <= self.reach:
+            raise ValueError(f"start state {s0} reaches |s| = {abs(s0) + self.horizon}, beyond the grid's reach "
+                             f"{self.reach}; enlarge reach.")
+        lo, hi = np.searchsorted(self.grid, [s0 - 1.0, s0 + 1.0 + 1e-12])
+        return float(self._q[lo:hi].max())
 
 
 class Toy1DEnv(gym.Env):

@@ -1,11 +1,14 @@
-"""Evaluating an ensemble's expressions on tensors: the protocol (:mod:`.base`), the traced torch
-path (:mod:`.traced`), the compiled planner path (:mod:`.compiled`) and the output guard."""
+"""Evaluating an ensemble's expressions on tensors: the protocol (:mod:`.base`), the flat constant
+vector's layout (:mod:`.constants`), the traced torch path (:mod:`.traced`), the compiled planner
+path (:mod:`.compiled`), the output guard and the noise models' log-variances."""
 from .base import Evaluator
 from .compiled import CompiledEvaluator
+from .constants import constant_offsets, flat_constants, members_with_constants
 from .guard import OutputGuard
-from .noise import LogVariance
+from .log_variance import LogVariance
 from .traced import TracedEvaluator, compile_expression
 
 EVALUATORS = {"compiled": CompiledEvaluator, "torch": TracedEvaluator}
 
-__all__ = ["EVALUATORS", "CompiledEvaluator", "Evaluator", "LogVariance", "OutputGuard", "TracedEvaluator", "compile_expression"]
+__all__ = ["EVALUATORS", "CompiledEvaluator", "Evaluator", "LogVariance", "OutputGuard", "TracedEvaluator",
+           "compile_expression", "constant_offsets", "flat_constants", "members_with_constants"]

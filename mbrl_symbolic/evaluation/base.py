@@ -6,6 +6,7 @@ import torch
 
 from mbrl_symbolic.expression import Expression
 
+from .constants import flat_constants
 from .guard import OutputGuard
 
 
@@ -24,7 +25,7 @@ class Evaluator(abc.ABC):
         self.members = [list(row) for row in members]
         self.n_inputs = self.members[0][0].n_inputs
         self.n_outputs = len(self.members[0])
-        self.initial_constants: List[float] = [c for row in self.members for e in row for c in e.constants]
+        self.initial_constants: List[float] = flat_constants(self.members)
         self.n_constants = len(self.initial_constants)
 
     @abc.abstractmethod

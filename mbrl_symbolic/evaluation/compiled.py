@@ -18,13 +18,14 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, Optional, Sequence, Tuple
 
 import torch
 
 from mbrl_symbolic.expression import ARITY, Expression
 
 from .base import Evaluator
+from .constants import constant_offsets
 from .guard import OutputGuard
 from .traced import TracedEvaluator
 
@@ -85,14 +86,10 @@ int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int
 
 def c_source(members: Sequence[Sequence[Expression]]) -> str:
     """The C source of the routed, guarded evaluation of ``members[m][o]``."""
-    bodies, offset = [], 0
     n_in, n_out = members[0][0].n_inputs, len(members[0])
-    for m, row in enumerate(members):
-        lines = []
-        for o, expr in enumerate(row):
-            lines.append(f"    y[{o}] = {_c_expression(expr, offset)};")
-            offset += len(expr.constants)
-        bodies.append("\n".join(lines))
+    bodies = []
+    for row, starts in zip(members, constant_offsets(members)):
+        bodies.append("\n".join(f"    y[{o}] = {_c_expression(expr, starts[o])};" for o, expr in enumerate(row)))
     body = ""
     for name, ctype in (("f32", "float"), ("f64", "double")):
         functions = "\n".join(f"static inline void member_{name}_{m}(const T *r, const double *c, double *y) {{\n{b}\n}}"
@@ -104,21 +101,10 @@ def c_source(members: Sequence[Sequence[Expression]]) -> str:
 
 
 def _c_expression(expr: Expression, offset: int) -> str:
-    stack: List[str] = []
-    position = offset + len(expr.constants)
-    for node in reversed(expr.nodes):
-        op = node[0]
-        if op == "var":
-            stack.append(f"(double)r[{int(node[1])}]")
-        elif op == "const":
-            position -= 1
-            stack.append(f"c[{position}]")
-        elif ARITY[op] == 1:
-            stack.append(_C_UNARY[op].format(stack.pop()))
-        else:
-            left = stack.pop()
-            stack.append(_C_BINARY[op].format(left, stack.pop()))
-    return stack[0]
+    """``expr`` as a C expression over the row ``r`` and the flat constants ``c``, its own
+    constants starting at ``c[offset]``."""
+    return expr.fold(var=lambda j: f"(double)r[{j}]", const=lambda k, value: f"c[{offset + k}]",
+                     unary=lambda op, a: _C_UNARY[op].format(a), binary=lambda op, a, b: _C_BINARY[op].format(a, b))
 
 
 def compiler() -> Optional[str]:

@@ -4,9 +4,10 @@ from typing import Callable, Dict, List, Sequence, Tuple
 
 import torch
 
-from mbrl_symbolic.expression import ARITY, BINARY, UNARY, Expression
+from mbrl_symbolic.expression import BINARY, UNARY, Expression
 
 from .base import Evaluator
+from .constants import constant_offsets
 
 Program = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
@@ -50,21 +51,9 @@ assert set(TORCH_UNARY) == set(UNARY) and set(TORCH_BINARY) == set(BINARY)
 def compile_expression(expr: Expression, constant_offset: int) -> Program:
     """Returns ``f(x, c)``: ``x`` of shape (B, n_inputs), ``c`` the flat constant vector in which
     this expression's constants start at ``constant_offset``; output shape (B,)."""
-    stack: List[Program] = []
-    position = constant_offset + len(expr.constants)
-    for node in reversed(expr.nodes):
-        op = node[0]
-        if op == "var":
-            stack.append(_var_fn(int(node[1])))
-        elif op == "const":
-            position -= 1
-            stack.append(_const_fn(position))
-        elif ARITY[op] == 1:
-            stack.append(_unary_fn(TORCH_UNARY[op], stack.pop()))
-        else:
-            left = stack.pop()
-            stack.append(_binary_fn(TORCH_BINARY[op], left, stack.pop()))
-    return stack[0]
+    return expr.fold(var=_var_fn, const=lambda k, value: _const_fn(constant_offset + k),
+                     unary=lambda op, a: _unary_fn(TORCH_UNARY[op], a),
+                     binary=lambda op, a, b: _binary_fn(TORCH_BINARY[op], a, b))
 
 
 class TracedEvaluator(Evaluator):
@@ -75,14 +64,9 @@ class TracedEvaluator(Evaluator):
 
     def __init__(self, members: Sequence[Sequence[Expression]]):
         super().__init__(members)
-        self._programs: List[Program] = []
-        offset = 0
-        for row in self.members:
-            outputs = []
-            for expr in row:
-                outputs.append(compile_expression(expr, offset))
-                offset += len(expr.constants)
-            self._programs.append(_stacked(outputs))
+        self._programs: List[Program] = [
+            _stacked([compile_expression(expr, start) for expr, start in zip(row, starts)])
+            for row, starts in zip(self.members, constant_offsets(self.members))]
         self._traced: Dict[Tuple[int, torch.device, torch.dtype], Program] = {}
 
     def member(self, m: int, x: torch.Tensor, constants: torch.Tensor) -> torch.Tensor:

@@ -11,7 +11,7 @@ import numpy as np
 import scipy.spatial
 import torch
 
-from mbrl_symbolic.evaluation import compile_expression
+from mbrl_symbolic.evaluation import compile_expression, constant_offsets, flat_constants, members_with_constants
 from mbrl_symbolic.expression import Expression
 
 
@@ -71,11 +71,8 @@ def fine_tune(outputs: Sequence[Expression], data: Tuple[np.ndarray, np.ndarray,
     free = [not (o < len(frozen) and frozen[o]) for o in range(len(obs_outputs))]
     if not len(start) or not any(e.constants for e, f in zip(obs_outputs, free) if f):
         return list(outputs)
-    programs, offset = [], 0
-    for expr in obs_outputs:
-        programs.append(compile_expression(expr, offset))
-        offset += len(expr.constants)
-    initial = torch.tensor([c for e in obs_outputs for c in e.constants], dtype=torch.float64)
+    programs = [compile_expression(expr, start) for expr, start in zip(obs_outputs, constant_offsets([obs_outputs])[0])]
+    initial = torch.tensor(flat_constants([obs_outputs]), dtype=torch.float64)
     mask = torch.tensor([f for e, f in zip(obs_outputs, free) for _ in e.constants], dtype=torch.bool)
     scale = targets.reshape(-1, targets.shape[-1]).var(dim=0).clamp_min(1e-12)
 
@@ -99,8 +96,5 @@ def fine_tune(outputs: Sequence[Expression], data: Tuple[np.ndarray, np.ndarray,
         after = loss(constants)
     if not torch.isfinite(after) or after >= before:
         return list(outputs)
-    values, tuned, offset = torch.where(mask, constants.detach(), initial).tolist(), [], 0
-    for expr in obs_outputs:
-        tuned.append(expr.with_constants(values[offset: offset + len(expr.constants)]))
-        offset += len(expr.constants)
+    tuned = members_with_constants([obs_outputs], torch.where(mask, constants.detach(), initial).tolist())[0]
     return tuned + list(outputs[len(delta):])

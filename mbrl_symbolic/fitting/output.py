@@ -14,12 +14,13 @@ import omegaconf
 import scipy.optimize
 import torch
 
-from mbrl_symbolic.equations import simplified, size, terms, total
+from mbrl_symbolic.algebra import simplified, size, terms, total
 from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression, ExpressionError
-from mbrl_symbolic.regressors import FrontEntry, build, fitted_expression, select_from_front
+from mbrl_symbolic.front import FrontEntry, select_from_front
+from mbrl_symbolic.regressors import build, fitted_expression
 
-from .noise import fit_noise
+from .noise_model import fit_noise
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +33,7 @@ class FitSettings:
 
     Attributes:
         regressor: the regressor's Hydra node (see :mod:`mbrl_symbolic.regressors`).
-        selection: how one candidate is chosen (:func:`~mbrl_symbolic.regressors.select_from_front`).
+        selection: how one candidate is chosen (:func:`~mbrl_symbolic.front.select_from_front`).
         pole_margin: candidates with a pole in the data's box widened by this fraction of its
             width on each side are passed over (:func:`has_pole`); None keeps them.
         search_rows: the search sees at most this many of the member's rows (and of its held-out
@@ -54,7 +55,7 @@ class FitSettings:
         delta: per observation output, whether it is a change of the observation (rollouts
             need it).
         noise_model: ``constant``, ``heteroscedastic`` or ``auto`` to fit each output's
-            log-variance on the residuals (:mod:`mbrl_symbolic.fitting.noise`); None: a
+            log-variance on the residuals (:mod:`mbrl_symbolic.fitting.noise_model`); None: a
             deterministic model.
         noise_regressor: the regressor of heteroscedastic noise models (a smaller budget).
     """
@@ -92,6 +93,13 @@ class OutputFit:
     logvar: Optional[Expression] = None
 
 
+def whole_seconds(seconds: float) -> int:
+    """A fit's time budget: ``seconds`` floored to whole seconds (regressors' ``max_time`` is an
+    int), at least 1. A budget of 0 would stop every search after its first piece and report it
+    as stopped by the time limit, however fast it was."""
+    return max(1, math.floor(seconds))
+
+
 def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,
                max_time: Optional[int] = None, held_out: Optional[Rows] = None,
                previous: Optional[Tuple[Expression, float]] = None, output: int = 0) -> OutputFit:
@@ -106,7 +114,7 @@ def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state
         if not finite.any():
             rows, residuals, finite = (x, t), t - _values(fit.expression, x), np.isfinite(t - _values(fit.expression, x))
         noise_settings = FitSettings(settings.noise_regressor or settings.regressor, settings.selection)
-        left = None if max_time is None else max(0, int(max_time - (time.perf_counter() - begin)))
+        left = None if max_time is None else whole_seconds(max_time - (time.perf_counter() - begin))
 
         def search(xa: np.ndarray, za: np.ndarray, val: Rows) -> Expression:
             return fit_mean(xa, za, noise_settings, random_state, left, val).expression
@@ -283,7 +291,7 @@ def has_pole(expr: Expression, box: Tuple[np.ndarray, np.ndarray], seed: int, sa
 
 
 def compact(expr: Expression, rows: np.ndarray, scale: float) -> Expression:
-    """``expr`` in sympy's canonical form (:func:`~mbrl_symbolic.equations.simplified`) without
+    """``expr`` in sympy's canonical form (:func:`~mbrl_symbolic.algebra.simplified`) without
     the terms of its top-level sum that stay below ``1e-6 * scale`` on ``rows`` (N, D), e.g. the
     intercepts of 1e-10 that a search in float32 leaves in ``x' = x + 0.02 x_dot``; ``scale`` is
     the target's standard deviation. The canonical form is kept only where it equals ``expr`` on

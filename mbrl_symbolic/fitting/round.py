@@ -17,14 +17,13 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 import tqdm
 
-from mbrl_symbolic.backends import Backend, SerialBackend
-from mbrl_symbolic.backends.base import Job
-from mbrl_symbolic.equations import size
+from mbrl_symbolic.algebra import size
+from mbrl_symbolic.backends import Backend, FitJob, SerialBackend
 from mbrl_symbolic.expression import Expression
-from mbrl_symbolic.regressors import FrontEntry
+from mbrl_symbolic.front import FrontEntry
 
 from . import multistep
-from .output import FitSettings, OutputFit, Rows, fit_output, mse
+from .output import FitSettings, OutputFit, Rows, fit_output, mse, whole_seconds
 
 Previous = Tuple[List[List[Expression]], List[List[float]]]
 
@@ -104,10 +103,12 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         settings: how each output is fitted (:class:`~mbrl_symbolic.fitting.output.FitSettings`).
         seed, round_index: fit (member, output) of round ``round_index`` is seeded from
             ``(seed, member, output, round_index)``, so the result does not depend on the backend.
-        time_limit: wall-clock seconds for the whole round, or None. With the serial backend each
-            fit's ``max_time`` is what is left of the round shared among the fits left; with a
-            parallel one, the round's share of each fit is fixed up front (``n_jobs`` fits at a
-            time). Whole seconds, never above the regressor's own ``max_time``.
+        time_limit: wall-clock seconds for the whole round, or None. With a sequential backend
+            (:attr:`~mbrl_symbolic.backends.Backend.sequential`) each fit's ``max_time`` is what is
+            left of the round shared among the fits left; with a parallel one, the round's share
+            of each fit is fixed up front (``n_jobs`` fits at a time). Whole seconds, at least 1
+            (:func:`~mbrl_symbolic.fitting.output.whole_seconds`), so a round of many fits may
+            overrun a tiny limit; never above the regressor's own ``max_time``.
         previous: the previous round's ``(expressions, held-out errors)``, each ``[member][output]``,
             for ``settings.reuse_tolerance``.
         backend: where the fits run (:mod:`mbrl_symbolic.backends`); serial by default.
@@ -132,21 +133,21 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         finite_data.append((x[finite], y[finite]))
     held_out = out_of_bag(finite_data)
     n_fits = n_members * n_outputs
-    share = None if time_limit is None else max(0, math.floor(min(time_limit, time_limit * backend.n_jobs / n_fits)))
+    share = None if time_limit is None else whole_seconds(min(time_limit, time_limit * backend.n_jobs / n_fits))
 
-    def job(m: int, o: int) -> Job:
+    def job(m: int, o: int) -> FitJob:
         (x, y), (x_val, y_val) = finite_data[m], held_out[m]
         max_time = share
-        if time_limit is not None and isinstance(backend, SerialBackend):
-            max_time = max(0, math.floor((start + time_limit - time.perf_counter()) / (n_fits - m * n_outputs - o)))
+        if time_limit is not None and backend.sequential:
+            max_time = whole_seconds((start + time_limit - time.perf_counter()) / (n_fits - m * n_outputs - o))
         before = None if previous is None else (previous[0][m][o], previous[1][m][o])
-        return (f"member {m} {names[o]}", fit_output,
-                (x, y[:, o], settings, fit_seed(seed, m, o, round_index), max_time, (x_val, y_val[:, o]), before, o))
+        return FitJob(f"member {m} {names[o]}", fit_output,
+                      (x, y[:, o], settings, fit_seed(seed, m, o, round_index), max_time, (x_val, y_val[:, o]), before, o))
 
     jobs = [(m, o) for m in range(n_members) for o in range(n_outputs)]
     with tqdm.tqdm(total=n_fits, desc=f"symbolic fit {round_index + 1}", unit="fit", leave=False,
                    disable=(not sys.stderr.isatty()) if progress is None else not progress) as bar:
-        if isinstance(backend, SerialBackend):  # built one at a time, so each sees the time left
+        if backend.sequential:  # built one at a time, so each sees the time left
             results = []
             for m, o in jobs:
                 bar.set_postfix_str(f"member {m} {names[o]}")

@@ -1,48 +1,144 @@
-"""The symbolic model's fitting settings from its constructor's arguments, each checked."""
-import math
-from typing import List, Mapping, Optional, Sequence
+"""From the constructor's groups to what a training round needs: each group typed and checked
+(:mod:`mbrl_symbolic.settings`), release 0.1's ``overrides.symbolic_*`` names mapped onto them, and
+the :class:`~mbrl_symbolic.fitting.FitSettings` of a round."""
+import logging
+import warnings
+from dataclasses import dataclass
+from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 import omegaconf
+from omegaconf import OmegaConf
 
-from mbrl_symbolic.checks import ConfigError, check_choice, check_int
-from mbrl_symbolic.equations import Variables, target_expressions
+from mbrl_symbolic import settings as groups
+from mbrl_symbolic.checks import ConfigError
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings
-from mbrl_symbolic.fitting.noise import NOISE_MODELS
-from mbrl_symbolic.regressors import SELECTION_RULES
+from mbrl_symbolic.regressors import RegressorCfg, check_regressor
+from mbrl_symbolic.variables import Variables, target_expressions
+
+log = logging.getLogger(__name__)
+
+GroupValue = Union[None, Mapping[str, Any], omegaconf.DictConfig, Any]
+
+# Release 0.1's per-environment aliases (overrides.<old>) -> their key in dynamics_model. Any other
+# overrides.symbolic_<key> was a regressor key: dynamics_model.regressor.<key>. Removed in 0.3.
+DEPRECATED = {
+    "symbolic_fit_time_limit": "budget.fit_time_limit",
+    "symbolic_search_rows": "budget.search_rows",
+    "symbolic_model_selection": "selection.rule",
+    "symbolic_pole_margin": "selection.pole_margin",
+    "symbolic_reuse_tolerance": "reuse.tolerance",
+    "symbolic_fit_backend": "backend.name",
+    "symbolic_n_jobs": "backend.n_jobs",
+    "symbolic_ray_address": "backend.ray_address",
+    "symbolic_multistep_horizon": "multistep.horizon",
+    "symbolic_multistep_iterations": "multistep.iterations",
+    "symbolic_noise_model": "noise.model",
+    "known_equations": "priors.known_equations",
+    "known_equations_mode": "priors.known_mode",
+    "seed_equations": "priors.seed_equations",
+    "obs_names": "variables.obs_names",
+    "act_names": "variables.act_names",
+}
 
 
-def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size: int, *, model_selection: str,
-                 pole_margin: Optional[float], search_rows: Optional[int], reuse_tolerance: Optional[float],
-                 known_equations: Optional[Mapping[str, str]], known_equations_mode: str,
-                 seed_equations: Optional[Mapping[str, Sequence[str]]], multistep_horizon: int,
-                 multistep_iterations: int, noise_model: Optional[str]) -> FitSettings:
-    """The :class:`~mbrl_symbolic.fitting.FitSettings` of a :class:`SymbolicEnsemble` (see its
-    arguments); raises :class:`~mbrl_symbolic.checks.ConfigError` naming a key that cannot work."""
-    check_choice("dynamics_model.model_selection", model_selection, SELECTION_RULES)
-    check_choice("dynamics_model.known_equations_mode", known_equations_mode, ("fixed", "refit"))
-    if noise_model is not None:
-        check_choice("dynamics_model.noise_model", noise_model, NOISE_MODELS)
-    for key, value in (("pole_margin", pole_margin), ("reuse_tolerance", reuse_tolerance)):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
-                                  or not 0 <= value < math.inf):
-            raise ConfigError(f"dynamics_model.{key} must be a number >= 0 or null, got {value!r}.")
-    if search_rows is not None:
-        check_int("dynamics_model.search_rows", search_rows, 2)
-    if check_int("dynamics_model.multistep_horizon", multistep_horizon, 1) > 1 and variables.inputs[:len(
-            variables.observations)] != variables.observations:
-        raise ConfigError("dynamics_model.multistep_horizon > 1 rolls the observation forward, but with an "
-                          "obs_process_fn the model's inputs are processed features: use multistep_horizon=1.")
+@dataclass
+class Groups:
+    """The constructor's groups, typed (see :mod:`mbrl_symbolic.settings`)."""
+
+    variables: groups.VariablesConfig
+    budget: groups.BudgetConfig
+    selection: groups.SelectionConfig
+    reuse: groups.ReuseConfig
+    backend: groups.BackendConfig
+    priors: groups.PriorsConfig
+    multistep: groups.MultistepConfig
+    noise: groups.NoiseConfig
+    evaluator: groups.EvaluatorConfig
+
+
+def deprecated_keys(overrides: GroupValue) -> Dict[str, Any]:
+    """``{new key: value}`` for each release-0.1 alias set in ``overrides``, each with a warning."""
+    if overrides is None:
+        return {}
+    found = {}
+    for old in list(overrides.keys()):
+        new = DEPRECATED.get(old) or (f"regressor.{old[len('symbolic_'):]}" if old.startswith("symbolic_") else None)
+        if new is None:
+            continue  # only these keys are resolved: the rest of `overrides` is MBRL-lib's
+        if isinstance(overrides, omegaconf.DictConfig) and OmegaConf.is_missing(overrides, old):
+            continue
+        value = overrides[old]
+        if isinstance(value, omegaconf.Container):
+            value = OmegaConf.to_container(value, resolve=True)
+        where = "<regressor>/<overrides>" if new.startswith("regressor.") else "<overrides>"
+        message = (f"overrides.{old} is deprecated and will be removed in mbrl-symbolic 0.3: set "
+                   f"dynamics_model.{new} (per environment: conf/symbolic_overrides/{where}.yaml).")
+        warnings.warn(message, DeprecationWarning, stacklevel=3)
+        log.warning("%s", message)
+        found[new] = value
+    return found
+
+
+def build_groups(values: Mapping[str, GroupValue], deprecated: Mapping[str, Any]) -> Groups:
+    """Each group from a dataclass instance, a mapping or a DictConfig (Hydra's node), or None for
+    its defaults; a deprecated alias applies where the key still has its default."""
+    built = {}
+    for name, cls in groups.GROUPS.items():
+        value = values.get(name)
+        try:
+            node = OmegaConf.merge(OmegaConf.structured(cls), {} if value is None else value)
+            default = OmegaConf.structured(cls)
+            for key, alias in deprecated.items():
+                group, field = key.split(".", 1)
+                if group != name:
+                    continue
+                if node[field] != default[field]:  # the new key was set: it wins, as on the command line
+                    log.warning("dynamics_model.%s=%s is set: the deprecated alias (%r) is ignored", key,
+                                getattr(node[field], "value", node[field]), alias)
+                    continue
+                node = OmegaConf.merge(node, {field: alias})
+            built[name] = OmegaConf.to_object(node)
+        except ConfigError:
+            raise
+        except (omegaconf.errors.OmegaConfBaseException, ValueError) as e:
+            key = ".".join(filter(None, ["dynamics_model", name, getattr(e, "full_key", None)]))
+            raise ConfigError(f"{key}: {str(getattr(e, 'msg', None) or e).splitlines()[0]}") from None
+    return Groups(**built)
+
+
+def checked_regressor(regressor: RegressorCfg, deprecated: Mapping[str, Any], fit_time_limit: Optional[float]
+                      ) -> Tuple[omegaconf.DictConfig, Optional[float]]:
+    """The regressor node (deprecated aliases applied), checked by building it once, and the round
+    time limit that applies to it (None for a regressor without a ``max_time`` parameter)."""
+    # As in release 0.1, an alias reaches only a regressor whose node has that key (Operon's, not SINDy's).
+    renamed = {key.split(".", 1)[1]: v for key, v in deprecated.items()
+               if key.startswith("regressor.") and key.split(".", 1)[1] in regressor}
+    cfg, time_boundable = check_regressor({**regressor, **renamed} if renamed else regressor)
+    if fit_time_limit is not None and not time_boundable:
+        # Such regressors (e.g. the SINDy adapter) are bounded by their own iteration limits.
+        log.warning("dynamics_model.budget.fit_time_limit=%g is not applied: %s has no max_time parameter",
+                    fit_time_limit, cfg._target_)
+        fit_time_limit = None
+    return cfg, fit_time_limit
+
+
+def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size: int, g: Groups) -> FitSettings:
+    """The :class:`~mbrl_symbolic.fitting.FitSettings` of a :class:`SymbolicEnsemble`'s groups;
+    raises :class:`~mbrl_symbolic.checks.ConfigError` naming a key that cannot work."""
+    if g.multistep.horizon > 1 and variables.inputs[:len(variables.observations)] != variables.observations:
+        raise ConfigError("dynamics_model.multistep.horizon > 1 rolls the observation forward, but with an "
+                          "obs_process_fn the model's inputs are processed features: use multistep.horizon=1.")
     known: List[List[Expression]] = target_expressions(
-        "known_equations", {k: [v] for k, v in (known_equations or {}).items()}, variables, in_size)
-    seeds = target_expressions("seed_equations", seed_equations or {}, variables, in_size)
+        "priors.known_equations", {k: [v] for k, v in (g.priors.known_equations or {}).items()}, variables, in_size)
+    seeds = target_expressions("priors.seed_equations", g.priors.seed_equations or {}, variables, in_size)
+    noise = None if g.noise.model is None else g.noise.model.value
     return FitSettings(
-        regressor, model_selection, None if pole_margin is None else float(pole_margin), search_rows,
-        None if reuse_tolerance is None else float(reuse_tolerance), known=tuple(k[0] if k else None for k in known),
-        refit_known=known_equations_mode == "refit", seeds=tuple(map(tuple, seeds)),
-        multistep_horizon=check_int("dynamics_model.multistep_horizon", multistep_horizon, 1),
-        multistep_iterations=check_int("dynamics_model.multistep_iterations", multistep_iterations, 1),
-        delta=tuple(variables.delta), noise_model=noise_model, noise_regressor=_smaller(regressor))
+        regressor, g.selection.rule.value, g.selection.pole_margin, g.budget.search_rows, g.reuse.tolerance,
+        known=tuple(k[0] if k else None for k in known), refit_known=g.priors.known_mode == groups.KnownMode.refit,
+        seeds=tuple(map(tuple, seeds)), multistep_horizon=g.multistep.horizon,
+        multistep_iterations=g.multistep.iterations, delta=tuple(variables.delta), noise_model=noise,
+        noise_regressor=None if noise is None else _smaller(regressor))
 
 
 def _smaller(regressor: omegaconf.DictConfig) -> omegaconf.DictConfig:

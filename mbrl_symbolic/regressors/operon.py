@@ -8,10 +8,9 @@ from typing import Any, Dict, List, Optional, Tuple
 import numpy as np
 import pyoperon.sklearn
 
-from mbrl_symbolic.checks import ConfigError
+from mbrl_symbolic.checks import ConfigError, check_number
 from mbrl_symbolic.expression import ARITY, Expression, ExpressionError, Node
-
-from .base import FrontEntry, select_from_front
+from mbrl_symbolic.front import FrontEntry, select_from_front
 
 # Operon's symbol names for `allowed_symbols`: its operators that have a torch translation.
 SYMBOLS = frozenset(set(ARITY) - {"var", "const", "neg"} | {"constant", "variable"})
@@ -41,7 +40,7 @@ class OperonRegressor:
     After :meth:`fit`: ``front_`` (every front expression over the columns of ``X`` with its
     held-out squared errors and Operon's BIC and MDL, smallest first), ``expression_`` (the one
     with the lowest held-out error, or the lowest BIC without held-out rows; the ensemble chooses
-    from ``front_`` itself, see ``dynamics_model.model_selection``) and ``stats_`` (evaluations,
+    from ``front_`` itself, see ``dynamics_model.selection.rule``) and ``stats_`` (evaluations,
     pieces, held-out error).
 
     Args:
@@ -86,7 +85,7 @@ class OperonRegressor:
         for key in ("warm_start", "model_selection_criterion"):
             if key in self.operon:
                 raise ConfigError(f"dynamics_model.regressor.{key} is set by OperonRegressor itself; remove it "
-                                  "(see dynamics_model.model_selection and dynamics_model.regressor.chunks).")
+                                  "(see dynamics_model.selection.rule and dynamics_model.regressor.chunks).")
         try:
             pyoperon.sklearn.SymbolicRegressor(**self.operon)
         except TypeError as e:
@@ -97,16 +96,10 @@ class OperonRegressor:
                                 ("optimizer_iterations", self.operon.get("optimizer_iterations"), 0),
                                 ("max_evaluations", self.max_evaluations, 1), ("chunks", self.chunks, 1),
                                 ("patience", self.patience, 1), ("max_time", self.max_time, 0)):
-            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < low):
-                kind = "a positive" if low else "a non-negative"
-                raise ConfigError(f"dynamics_model.regressor.{key} must be {kind} integer, got {value!r}.")
-        for key, value, valid, text in (
-                ("row_evaluations", self.row_evaluations, lambda v: v is None or v > 0, "a positive number or null"),
-                ("retry_r2", self.retry_r2, lambda v: v <= 1, "a number <= 1"),
-                ("retry_factor", self.retry_factor, lambda v: v >= 1, "a number >= 1")):
-            if not (value is None or (not isinstance(value, bool) and isinstance(value, (int, float)))) \
-                    or not valid(value):
-                raise ConfigError(f"dynamics_model.regressor.{key} must be {text}, got {value!r}.")
+            check_number(f"dynamics_model.regressor.{key}", value, low=low, integer=True, optional=True)
+        check_number("dynamics_model.regressor.row_evaluations", self.row_evaluations, low=0, strict=True, optional=True)
+        check_number("dynamics_model.regressor.retry_r2", self.retry_r2, high=1)
+        check_number("dynamics_model.regressor.retry_factor", self.retry_factor, low=1)
 
     def budget(self, rows: int) -> int:
         """The evaluations of one fit on ``rows`` rows, before any retry."""

@@ -13,8 +13,9 @@ from typing import Callable, Tuple
 import numpy as np
 
 from mbrl_symbolic.expression import Expression
+from mbrl_symbolic.settings import NoiseModel
 
-NOISE_MODELS = ("constant", "heteroscedastic", "auto")
+NOISE_MODELS = tuple(model.value for model in NoiseModel)
 # -E[log X] for X ~ chi^2 with 1 degree of freedom: -(digamma(1/2) + log 2).
 LOG_CHI2_BIAS = 1.2703628454614782
 

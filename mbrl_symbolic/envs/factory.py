@@ -1,0 +1,71 @@
+"""MBRL-lib's env factory with clear errors for the envs the mbrl wheel cannot build."""
+import pathlib
+from typing import Callable, Optional, Sequence, Tuple
+
+import gymnasium as gym
+import numpy as np
+import omegaconf
+
+from mbrl_symbolic.checks import ConfigError
+
+from .process_noise import ProcessNoise
+from .registration import SWIMMER_V4_ID
+
+
+def box(low: Sequence[float], high: Sequence[float], shape: Sequence[int]) -> gym.spaces.Box:
+    """``gymnasium.spaces.Box`` from the plain lists MBRL-lib's configs hold (for MBPO's SAC).
+
+    Args:
+        low, high (sequence of float): the bounds, broadcast to ``shape``.
+        shape (sequence of int): the space's shape.
+    """
+    return gym.spaces.Box(np.asarray(low, np.float32), np.asarray(high, np.float32), shape=tuple(shape))
+
+
+def make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Callable]]:
+    """MBRL-lib's ``EnvHandler.make_env(cfg)``: the env, its termination and its reward function.
+
+    The mbrl 0.2.0 wheel on PyPI leaves out ``mbrl/env/assets/`` (the MuJoCo models of
+    ``pets_halfcheetah``, ``pets_pusher`` and ``pets_reacher``); asking for one of those envs then
+    fails deep inside gymnasium. Upstream's ``mbpo_halfcheetah`` names a mujoco-py env (``-v2``).
+    Both raise a ``ConfigError`` that names the problem and the fix. ``gym___Swimmer-v4`` builds
+    :data:`SWIMMER_V4_ID` (gymnasium's cannot load on MuJoCo 3; see ``envs/mujoco_v4.py``). With
+    ``overrides.process_noise`` (one standard deviation, or one per observation dimension) the env
+    is wrapped in :class:`ProcessNoise`.
+    """
+    env, term_fn, reward_fn = _make_env(cfg)
+    sigma = omegaconf.OmegaConf.select(cfg, "overrides.process_noise", default=None)
+    if sigma is not None:
+        sigma = omegaconf.OmegaConf.to_container(sigma) if isinstance(sigma, omegaconf.ListConfig) else sigma
+        env = ProcessNoise(env, sigma, seed=cfg.get("seed"))
+    return env, term_fn, reward_fn
+
+
+def _make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Callable]]:
+    import mbrl.env
+    import mbrl.util.env
+
+    if cfg.overrides.get("env_cfg") is None and cfg.overrides.get("env") == "gym___Swimmer-v4":
+        # A new config: the caller's keeps the name the user gave.
+        cfg = omegaconf.OmegaConf.merge(cfg, {"overrides": {"env": f"gym___{SWIMMER_V4_ID}"}})
+    try:
+        return mbrl.util.env.EnvHandler.make_env(cfg)
+    except gym.error.DependencyNotInstalled as error:
+        if "mujoco_py" not in str(error):
+            raise
+        raise ConfigError(
+            f"overrides.env={cfg.overrides.env!r} is a mujoco-py env, and mujoco-py does not build on "
+            "this stack. Use the same env on the mujoco bindings: the same name with -v4, e.g. "
+            "overrides.env=gym___HalfCheetah-v4 (same observation and action spaces)."
+        ) from error
+    except OSError as error:
+        assets = pathlib.Path(mbrl.env.__file__).parent / "assets"
+        if str(assets) not in str(error):
+            raise
+        raise ConfigError(
+            f"overrides.env={cfg.overrides.env!r} needs a MuJoCo model from {assets}, which the mbrl "
+            f"0.2.0 wheel on PyPI does not ship ({error}). Install MBRL-lib from a source checkout, "
+            "which has that folder: git clone --branch v0.2.0 https://github.com/facebookresearch/mbrl-lib "
+            "&& pip install --no-deps -e ./mbrl-lib; or pick an env the wheel can build, e.g. "
+            "overrides=pets_hopper, pets_inv_pendulum or pets_cartpole."
+        ) from error

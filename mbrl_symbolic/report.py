@@ -1,0 +1,71 @@
+"""A fitted ensemble as a researcher reads it: every member's equations as text and LaTeX, its
+candidates and noise models (``equations.json``), and the elites' equations as Markdown
+(``equations.md``)."""
+import math
+from typing import Any, Dict, Sequence
+
+import sympy
+
+from mbrl_symbolic.algebra import to_sympy
+from mbrl_symbolic.expression import Expression
+from mbrl_symbolic.front import FrontEntry
+from mbrl_symbolic.variables import Variables
+
+
+def noise_term(logvar: Expression, variables: Variables, digits: int = 4) -> str:
+    """A noise model as the reader writes it: ``N(0, 0.01^2)`` for a constant log-variance,
+    ``N(0, exp(...))`` for one that depends on the inputs."""
+    if len(logvar.nodes) == 1 and logvar.nodes[0][0] == "const":
+        return f"N(0, {math.exp(0.5 * float(logvar.nodes[0][1])):.{digits}g}^2)"
+    symbols = [sympy.Symbol(name, real=True) for name in variables.inputs]
+    form = to_sympy(logvar, symbols)
+    form = form.xreplace({f: sympy.Float(f, digits) for f in form.atoms(sympy.Float)}) if digits else form
+    return f"N(0, exp({form}))"
+
+
+def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], variables: Variables,
+           fit_rounds: int, digits: int = 4, fronts: Sequence[Sequence[Sequence[FrontEntry]]] = (),
+           logvars: Sequence[Sequence[Expression]] = ()) -> Dict[str, Any]:
+    """Every member's equations as text and LaTeX, with the elites marked, each output's
+    candidates (``fronts[m][o]``) as size, held-out mean squared error and equation, and the noise
+    models of a probabilistic ensemble (``equations.json``).
+
+    Args:
+        members: ``members[m][o]``, the ensemble's expressions.
+        elites: the elite members' indices.
+        variables: the names the equations are written in.
+        fit_rounds: training rounds so far.
+        digits: significant digits of the constants shown (0: all).
+        fronts: ``fronts[m][o]``, the candidates (empty: none shown).
+        logvars: ``logvars[m][o]``, the noise models' log-variances (empty: a deterministic model).
+    """
+    entries = []
+    for m, outputs in enumerate(members):
+        eqs = variables.equations(outputs, digits)
+        entries.append({
+            "member": m,
+            "elite": m in elites,
+            "equations": {str(e.lhs): str(e.rhs) for e in eqs},
+            "latex": {sympy.latex(e.lhs): sympy.latex(e.rhs) for e in eqs},
+        })
+        if logvars:
+            entries[-1]["noise"] = {str(eq.lhs): noise_term(lv, variables, digits) for eq, lv in zip(eqs, logvars[m])}
+        if fronts:
+            entries[-1]["fronts"] = {
+                str(eq.lhs): [{"size": c.size, "error": c.error if math.isfinite(c.error) else None,
+                               "equation": str(variables.equation(o, c.expression, digits).rhs)} for c in front]
+                for o, (eq, front) in enumerate(zip(eqs, fronts[m]))}
+    return {"fit_rounds": fit_rounds, "elite_models": list(elites), "inputs": list(variables.inputs),
+            "members": entries}
+
+
+def markdown(report: Dict[str, Any]) -> str:
+    """The elites' equations of a :func:`report` as Markdown with LaTeX (``equations.md``)."""
+    lines = [f"# Learned equations after fit {report['fit_rounds']}", ""]
+    for entry in report["members"]:
+        if entry["elite"]:
+            lines += [f"## Member {entry['member']} (elite)", ""]
+            lines += [f"$$ {lhs} = {rhs} $$" for lhs, rhs in entry["latex"].items()]
+            lines += [f"- noise of {lhs}: `{term}`" for lhs, term in entry.get("noise", {}).items()]
+            lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,274 @@
+"""The symbolic model's settings: one typed dataclass per group a user thinks in, each knob defined
+and documented once, here.
+
+The groups are Hydra structured configs (:func:`register_configs`): ``dynamics_model=symbolic``
+composes onto :class:`SymbolicEnsembleConfig`, so Hydra rejects an unknown key, a value of the
+wrong type or an unknown choice while it composes the run config, before anything is built.
+Value ranges are checked when a group is built (``__post_init__``), with a
+:class:`~mbrl_symbolic.checks.ConfigError` that names the key. README's configuration section is
+generated from the ``doc`` metadata of these fields (``tests/test_settings.py`` checks it).
+
+Per-environment values live in ``conf/symbolic_overrides/<overrides>.yaml`` (package
+``dynamics_model``), which ``dynamics_model=symbolic`` loads when it exists for the chosen
+``overrides=<overrides>``; command-line values still win.
+"""
+import enum
+from dataclasses import dataclass, field, fields
+from typing import Any, Dict, List, Optional
+
+from omegaconf import MISSING
+
+from mbrl_symbolic.checks import ConfigError, check_number
+
+DYNAMICS_MODEL = "dynamics_model"
+
+
+def _doc(text: str, default: Any = None, **kwargs: Any) -> Any:
+    if "default_factory" in kwargs:
+        return field(metadata={"doc": text}, **kwargs)
+    return field(default=default, metadata={"doc": text})
+
+
+def _check(key: str, value: Any, low: float = 0.0, integer: bool = False, strict: bool = False,
+           optional: bool = True) -> None:
+    check_number(f"{DYNAMICS_MODEL}.{key}", value, low=low, integer=integer, strict=strict, optional=optional)
+
+
+class SelectionRule(str, enum.Enum):
+    """How one expression is chosen from a search's candidates (see
+    :func:`mbrl_symbolic.front.select_from_front`)."""
+
+    one_se = "one_se"
+    best = "best"
+    bic = "bic"
+    mdl = "mdl"
+
+
+class FitBackendName(str, enum.Enum):
+    serial = "serial"
+    processes = "processes"
+    ray = "ray"
+
+
+class KnownMode(str, enum.Enum):
+    fixed = "fixed"
+    refit = "refit"
+
+
+class NoiseModel(str, enum.Enum):
+    constant = "constant"
+    heteroscedastic = "heteroscedastic"
+    auto = "auto"
+
+
+class EvaluatorName(str, enum.Enum):
+    compiled = "compiled"
+    torch = "torch"
+
+
+@dataclass
+class BudgetConfig:
+    """How much searching one training round may do (the regressor's own budget, e.g. Operon's
+    evaluations, is set in ``dynamics_model.regressor``)."""
+
+    fit_time_limit: Optional[float] = _doc(
+        "Wall-clock seconds one training round (all members and outputs) may take; each fit's max_time "
+        "comes from it. A safety net far above a normal round; null: no limit.", 900.0)
+    search_rows: Optional[int] = _doc(
+        "Each search sees at most this many of a member's rows; the chosen law's constants are then fitted "
+        "on all of them, so a round's cost stops growing with the data. null: all rows.", 1000)
+
+    def __post_init__(self):
+        _check("budget.fit_time_limit", self.fit_time_limit, strict=True)
+        _check("budget.search_rows", self.search_rows, low=2, integer=True)
+
+
+@dataclass
+class SelectionConfig:
+    """How each member's expression is chosen from the search's candidates, on its out-of-bag rows."""
+
+    rule: SelectionRule = _doc(
+        "one_se: the smallest candidate within one standard error of the lowest held-out error; best: the "
+        "lowest held-out error; bic, mdl: the lowest criterion.", SelectionRule.one_se)
+    pole_margin: Optional[float] = _doc(
+        "With `div` among the symbols: pass over candidates whose divisor has a zero in the data's box "
+        "widened by this fraction of its width on each side, where the planner samples. null: keep them.", 0.5)
+
+    def __post_init__(self):
+        _check("selection.pole_margin", self.pole_margin)
+
+
+@dataclass
+class ReuseConfig:
+    """Keeping the previous round's laws where they still hold."""
+
+    tolerance: Optional[float] = _doc(
+        "Before searching, keep last round's law (constants refitted on the member's new rows) when its "
+        "held-out error is at most (1 + tolerance) x what it was. null: search every output every round.", 1.0)
+
+    def __post_init__(self):
+        _check("reuse.tolerance", self.tolerance)
+
+
+@dataclass
+class BackendConfig:
+    """Where a round's fits run; every backend gives the same equations for the same seed."""
+
+    name: FitBackendName = _doc(
+        "serial (one fit after another, here), processes (n_jobs worker processes; set "
+        "regressor.n_threads=1 then) or ray (Ray tasks on ray_address, or a local instance of n_jobs CPUs).",
+        FitBackendName.serial)
+    n_jobs: int = _doc("Fits at a time for processes and a local Ray instance.", 2)
+    ray_address: Optional[str] = _doc("The Ray cluster to join (ray.init(address=...)); null: a local instance.")
+
+    def __post_init__(self):
+        _check("backend.n_jobs", self.n_jobs, low=1, integer=True, optional=False)
+
+
+@dataclass
+class PriorsConfig:
+    """What the user knows about the dynamics, as equations over the variable names."""
+
+    # Any, not Dict: OmegaConf 2.3 cannot merge a command-line mapping into a typed dict node in struct mode.
+    known_equations: Optional[Any] = _doc(
+        "Output name (as equations print it, without the prime; `reward`) -> its next-value equation, e.g. "
+        "{x: 'x + 0.02*x_dot'}. Such outputs are not searched.")
+    known_mode: KnownMode = _doc(
+        "fixed: known equations as written; refit: as structures whose constants are fitted on each "
+        "member's rows.", KnownMode.fixed)
+    seed_equations: Optional[Any] = _doc(
+        "Output name -> equations that join the search's candidates (constants refitted) before selection.")
+
+
+@dataclass
+class MultistepConfig:
+    """Constants tuned for the planner's open-loop rollouts."""
+
+    horizon: int = _doc(
+        "More than 1: after the search, fine-tune each member's constants on open-loop rollouts of this many "
+        "steps along its training trajectories (kept unless an out-of-bag one-step error more than doubles); "
+        "1 fits one-step errors only.", 1)
+    iterations: int = _doc("L-BFGS iterations of that fine-tuning, which bound its cost.", 50)
+
+    def __post_init__(self):
+        _check("multistep.horizon", self.horizon, low=1, integer=True, optional=False)
+        _check("multistep.iterations", self.iterations, low=1, integer=True, optional=False)
+
+
+@dataclass
+class NoiseConfig:
+    """A probabilistic ensemble, as PETS' Gaussian members (dynamics_model=symbolic_gaussian)."""
+
+    model: Optional[NoiseModel] = _doc(
+        "Each output also gets a log-variance fitted on the residuals of its mean on the member's out-of-bag "
+        "rows: constant, heteroscedastic (a searched function of the inputs) or auto (heteroscedastic where "
+        "it predicts held-out residuals better). forward then returns (mean, logvar), the planner samples "
+        "from it, and scores and elites use the Gaussian NLL. null: a deterministic ensemble.")
+
+
+@dataclass
+class EvaluatorConfig:
+    """How predictions are computed and guarded."""
+
+    name: EvaluatorName = _doc(
+        "compiled: the planner's no-grad CPU calls run as one C function per round (the torch path where no "
+        "C compiler is found); torch: traced torch graphs only.", EvaluatorName.compiled)
+    output_clip_margin: float = _doc(
+        "Predictions are clipped to the training targets' range widened by this many times its width "
+        "(a NaN or inf becomes the target mean), so no runaway value reaches the planner.", 10.0)
+
+    def __post_init__(self):
+        _check("evaluator.output_clip_margin", self.output_clip_margin, strict=True, optional=False)
+
+
+@dataclass
+class VariablesConfig:
+    """What the inputs and outputs are: MBRL-lib's wrapper settings and the names in equations."""
+
+    obs_names: Optional[List[str]] = _doc(
+        "Observation names in equations; null: the environment's documented names where known "
+        "(mbrl_symbolic.variables.KNOWN), else obs_0, obs_1, ...")
+    act_names: Optional[List[str]] = _doc("Action names in equations; null: as obs_names, act_0, ...")
+    env: Optional[str] = _doc("The environment's name (overrides.env), for its variable names.")
+    target_is_delta: bool = _doc("Whether observation outputs are deltas (algorithm.target_is_delta).", True)
+    learned_rewards: bool = _doc("Whether the last output is the reward (algorithm.learned_rewards).", True)
+    no_delta_list: Optional[List[int]] = _doc("Observation outputs that are next values, not deltas.")
+    normalized_inputs: bool = _doc(
+        "Whether MBRL-lib's wrapper normalises the inputs (algorithm.normalize); must be false: the model "
+        "standardises itself and writes its equations in the environment's raw variables.", False)
+    obs_process_fn: Optional[str] = _doc(
+        "The wrapper's obs_process_fn, if any; the inputs are then named u_0, u_1, ... in equations.")
+
+    def __post_init__(self):
+        if self.normalized_inputs:
+            raise ConfigError("algorithm.normalize=true: SymbolicEnsemble standardises its inputs itself and writes "
+                              "its equations in the environment's raw variables; set algorithm.normalize=false.")
+
+
+GROUPS = {"variables": VariablesConfig, "budget": BudgetConfig, "selection": SelectionConfig, "reuse": ReuseConfig,
+          "backend": BackendConfig, "priors": PriorsConfig, "multistep": MultistepConfig, "noise": NoiseConfig,
+          "evaluator": EvaluatorConfig}
+
+
+@dataclass
+class SymbolicEnsembleConfig:
+    """The ``dynamics_model`` node of ``dynamics_model=symbolic``: MBRL-lib's model keys, the regressor
+    node and the groups above (see :class:`mbrl_symbolic.SymbolicEnsemble`)."""
+
+    _target_: str = "mbrl_symbolic.SymbolicEnsemble"
+    _recursive_: bool = False
+    in_size: int = _doc("Model input size (observation + action); MBRL-lib fills it in.", MISSING)
+    out_size: int = _doc("Model output size (observation + 1 if rewards are learned); MBRL-lib fills it in.", MISSING)
+    device: str = _doc("Device of the constants and computations.", "cpu")
+    ensemble_size: int = _doc("Members, each fitted on its own bootstrap sample.", 7)
+    propagation_method: Optional[str] = _doc(
+        "random_model, fixed_model, expectation or null (MBRL-lib's propagation methods).", "random_model")
+    seed: int = _doc("Run seed; each fit is seeded from (seed, member, output, round).", 0)
+    regressor: Any = _doc("The regressor node (symbolic_regressor group: operon, operon_paper, sindy).",
+                          default_factory=dict)
+    variables: VariablesConfig = _doc("", default_factory=VariablesConfig)
+    budget: BudgetConfig = _doc("", default_factory=BudgetConfig)
+    selection: SelectionConfig = _doc("", default_factory=SelectionConfig)
+    reuse: ReuseConfig = _doc("", default_factory=ReuseConfig)
+    backend: BackendConfig = _doc("", default_factory=BackendConfig)
+    priors: PriorsConfig = _doc("", default_factory=PriorsConfig)
+    multistep: MultistepConfig = _doc("", default_factory=MultistepConfig)
+    noise: NoiseConfig = _doc("", default_factory=NoiseConfig)
+    evaluator: EvaluatorConfig = _doc("", default_factory=EvaluatorConfig)
+    # The run's `overrides` node, read only for the `overrides.symbolic_*` names of release 0.1.
+    deprecated_overrides: Optional[Any] = None
+
+
+def register_configs() -> None:
+    """Stores :class:`SymbolicEnsembleConfig` in Hydra's ConfigStore as ``mbrl_symbolic/symbolic_ensemble``,
+    the schema ``dynamics_model=symbolic`` composes onto."""
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(group="mbrl_symbolic", name="symbolic_ensemble", node=SymbolicEnsembleConfig,
+                                 provider="mbrl-symbolic")
+
+
+def markdown_table() -> str:
+    """README's configuration table: every group knob as ``dynamics_model.<group>.<key>``, its default
+    and its documentation, from the fields above (``python -m mbrl_symbolic.settings`` prints it)."""
+    lines = ["| key | default | what it does |", "| --- | --- | --- |"]
+    for group, cls in GROUPS.items():
+        lines.append(f"| **`{group}`** | | {' '.join(cls.__doc__.split())} |")
+        for f in fields(cls):
+            default = f.default.value if isinstance(f.default, enum.Enum) else f.default
+            choices = f" ({', '.join(c.value for c in _enum_of(f.type))})" if _enum_of(f.type) else ""
+            text = "null" if default is None else str(default).lower() if isinstance(default, bool) else default
+            lines.append(f"| `{group}.{f.name}` | `{text}`{choices} "
+                         f"| {f.metadata['doc']} |")
+    return "\n".join(lines) + "\n"
+
+
+def _enum_of(t: Any) -> Optional[type]:
+    for candidate in (t, *getattr(t, "__args__", ())):
+        if isinstance(candidate, type) and issubclass(candidate, enum.Enum):
+            return candidate
+    return None
+
+
+if __name__ == "__main__":
+    print(markdown_table(), end="")
