@@ -134,10 +134,13 @@ def test_per_environment_settings_come_from_symbolic_overrides_and_the_command_l
     # A user's own file for the model's keys, on their search path.
     (tmp_path / "symbolic_overrides").mkdir()
     (tmp_path / "symbolic_overrides" / "pets_cartpole.yaml").write_text(
-        "# @package dynamics_model\nmultistep:\n  horizon: 3\nselection:\n  rule: bic\n")
+        "# @package dynamics_model\nmultistep:\n  horizon: 3\nselection:\n  rule: bic\nnoise:\n  model: constant\n")
     search = f"hydra.searchpath=[file://{tmp_path}]"
     cfg = plugin_cfg("overrides=pets_cartpole", search, "dynamics_model.selection.rule=best").dynamics_model
     assert cfg.multistep.horizon == 3 and cfg.selection.rule == "best"
+    # It comes after each option's own values: symbolic_gaussian's noise model too.
+    assert plugin_cfg("overrides=pets_cartpole", search, "dynamics_model=symbolic_gaussian").dynamics_model.noise.model == "constant"
+    assert plugin_cfg("overrides=pets_cartpole", "dynamics_model=symbolic_gaussian").dynamics_model.noise.model == "auto"
     assert plugin_cfg("overrides=pets_toy_1d", search).dynamics_model.multistep.horizon == 1
 
 
