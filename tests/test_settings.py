@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from conftest import TINY_OPERON
-from mbrl_symbolic import SymbolicEnsemble, settings
+from mbrl_symbolic import ConfigError, SymbolicEnsemble, settings
 from mbrl_symbolic.backends import BACKENDS
 from mbrl_symbolic.evaluation import EVALUATORS
 from mbrl_symbolic.fitting.noise_model import NOISE_MODELS
@@ -72,3 +72,14 @@ def test_predict_refuses_what_it_cannot_read():
         ens.predict(np.zeros((3, 3)))
     with pytest.raises(ValueError, match="target must have shape"):
         ens.fit(np.zeros((3, 2)), np.zeros((4, 2)))
+
+
+def test_deprecated_aliases_apply_under_set_keys_and_bad_ones_name_what_the_user_typed():
+    with pytest.warns(DeprecationWarning, match="overrides.symbolic_pole_margin is deprecated"):
+        ens = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection={"rule": "best"},
+                               deprecated_overrides={"symbolic_model_selection": "bic", "symbolic_pole_margin": 0.2})
+    assert ens.groups.selection.rule is settings.SelectionRule.best and ens.groups.selection.pole_margin == 0.2
+    with pytest.warns(DeprecationWarning), pytest.raises(
+            ConfigError, match=r"overrides.symbolic_model_selection \(deprecated, now dynamics_model.selection.rule\): "
+                               r"Invalid value 'bogus'"):
+        SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, deprecated_overrides={"symbolic_model_selection": "bogus"})

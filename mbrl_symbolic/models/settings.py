@@ -97,7 +97,12 @@ def build_groups(values: Mapping[str, GroupValue], deprecated: Mapping[str, Any]
                     log.warning("dynamics_model.%s=%s is set: the deprecated alias (%r) is ignored", key,
                                 getattr(node[field], "value", node[field]), alias)
                     continue
-                node = OmegaConf.merge(node, {field: alias})
+                try:
+                    node = OmegaConf.merge(node, {field: alias})
+                except omegaconf.errors.OmegaConfBaseException as e:
+                    old = next(o for o, n in DEPRECATED.items() if n == key)
+                    raise ConfigError(f"overrides.{old} (deprecated, now dynamics_model.{key}): "
+                                      f"{str(getattr(e, 'msg', None) or e).splitlines()[0]}") from None
             built[name] = OmegaConf.to_object(node)
         except ConfigError:
             raise
