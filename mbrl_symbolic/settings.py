@@ -14,7 +14,7 @@ Per-environment values live in ``conf/symbolic_overrides/<overrides>.yaml`` (pac
 """
 import enum
 from dataclasses import dataclass, field, fields
-from typing import Any, Dict, List, Optional
+from typing import Any, List, Optional
 
 from omegaconf import MISSING
 
