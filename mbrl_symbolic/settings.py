@@ -205,15 +205,28 @@ class VariablesConfig:
                               "its equations in the environment's raw variables; set algorithm.normalize=false.")
 
 
-GROUPS = {"variables": VariablesConfig, "budget": BudgetConfig, "selection": SelectionConfig, "reuse": ReuseConfig,
-          "backend": BackendConfig, "priors": PriorsConfig, "multistep": MultistepConfig, "noise": NoiseConfig,
-          "evaluator": EvaluatorConfig}
+@dataclass
+class Groups:
+    """The groups above, as :class:`~mbrl_symbolic.SymbolicEnsemble` takes and keeps them."""
+
+    variables: VariablesConfig = field(default_factory=VariablesConfig)
+    budget: BudgetConfig = field(default_factory=BudgetConfig)
+    selection: SelectionConfig = field(default_factory=SelectionConfig)
+    reuse: ReuseConfig = field(default_factory=ReuseConfig)
+    backend: BackendConfig = field(default_factory=BackendConfig)
+    priors: PriorsConfig = field(default_factory=PriorsConfig)
+    multistep: MultistepConfig = field(default_factory=MultistepConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    evaluator: EvaluatorConfig = field(default_factory=EvaluatorConfig)
+
+
+GROUPS = {f.name: f.default_factory for f in fields(Groups)}
 
 
 @dataclass
-class SymbolicEnsembleConfig:
-    """The ``dynamics_model`` node of ``dynamics_model=symbolic``: MBRL-lib's model keys, the regressor
-    node and the groups above (see :class:`mbrl_symbolic.SymbolicEnsemble`)."""
+class SymbolicEnsembleConfig(Groups):
+    """The ``dynamics_model`` node of ``dynamics_model=symbolic``: the groups, MBRL-lib's model keys
+    and the regressor node (see :class:`mbrl_symbolic.SymbolicEnsemble`)."""
 
     _target_: str = "mbrl_symbolic.SymbolicEnsemble"
     _recursive_: bool = False
@@ -226,15 +239,6 @@ class SymbolicEnsembleConfig:
     seed: int = _doc("Run seed; each fit is seeded from (seed, member, output, round).", 0)
     regressor: Any = _doc("The regressor node (symbolic_regressor group: operon, operon_paper, sindy).",
                           default_factory=dict)
-    variables: VariablesConfig = _doc("", default_factory=VariablesConfig)
-    budget: BudgetConfig = _doc("", default_factory=BudgetConfig)
-    selection: SelectionConfig = _doc("", default_factory=SelectionConfig)
-    reuse: ReuseConfig = _doc("", default_factory=ReuseConfig)
-    backend: BackendConfig = _doc("", default_factory=BackendConfig)
-    priors: PriorsConfig = _doc("", default_factory=PriorsConfig)
-    multistep: MultistepConfig = _doc("", default_factory=MultistepConfig)
-    noise: NoiseConfig = _doc("", default_factory=NoiseConfig)
-    evaluator: EvaluatorConfig = _doc("", default_factory=EvaluatorConfig)
     # The run's `overrides` node, read only for the `overrides.symbolic_*` names of release 0.1.
     deprecated_overrides: Optional[Any] = None
 

@@ -39,6 +39,20 @@ def out_dir(cfg: omegaconf.DictConfig) -> pathlib.Path:
     return pathlib.Path(hydra.utils.to_absolute_path(cfg.measure.out))
 
 
+def choice(group: str) -> str:
+    """The job's option of a config group, as the sweep names it (``dynamics_model`` -> ``mlp``)."""
+    return HydraConfig.get().runtime.choices[group]
+
+
+def write_atomically(path: pathlib.Path, text: str) -> None:
+    """``path`` written whole or not at all (a temporary file, then ``os.replace``), so that two
+    jobs writing it at once, or a job that dies, never leave half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def read_rows(out: pathlib.Path) -> List[Dict[str, Any]]:
     """Every row measured into ``out``, in the order of their files' names."""
     rows = []
@@ -62,10 +76,7 @@ def main(script: str, measure: Callable[[omegaconf.DictConfig], Rows]) -> None:
         torch.set_num_threads(cfg.torch_num_threads)
         rows = measure(cfg)
         rows = [rows] if isinstance(rows, dict) else list(rows)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(rows, indent=1))
-        os.replace(tmp, path)  # a job that dies leaves no half row file
+        write_atomically(path, json.dumps(rows, indent=1))  # a job that dies leaves no half row file
         for row in rows:
             print(row, flush=True)
 

@@ -27,7 +27,6 @@ from typing import Dict, List
 import numpy as np
 import omegaconf
 import torch
-from hydra.core.hydra_config import HydraConfig
 
 import mbrl.util.common
 
@@ -44,7 +43,7 @@ def measure(cfg: omegaconf.DictConfig) -> List[dict]:
     if m.initial_random < 1 or m.eval_every < 1 or m.max_transitions < m.initial_random:
         raise SystemExit("need measure.initial_random >= 1, measure.eval_every >= 1 and "
                          "measure.max_transitions >= measure.initial_random")
-    model_name = HydraConfig.get().runtime.choices["dynamics_model"]
+    model_name = _sweep.choice("dynamics_model")
     np.random.seed(seed)
     torch.manual_seed(seed)
     env, term_fn, reward_fn, buffer = _common.random_data(cfg, m.initial_random, seed, capacity=m.max_transitions)

@@ -32,7 +32,6 @@ from typing import Dict, List
 import numpy as np
 import omegaconf
 import torch
-from hydra.core.hydra_config import HydraConfig
 
 import mbrl.types
 
@@ -96,14 +95,9 @@ def measure(cfg: omegaconf.DictConfig) -> dict:
     score = score[..., : eval_batch.obs.shape[1]]  # the next state's dimensions (not a learned reward)
     elites = list(model.model.elite_models) if getattr(model.model, "elite_models", None) else list(range(len(model)))
     per_dim = score[elites].mean(dim=(0, 1)).double().cpu().numpy()
-    return {"model": m.label or model_name(), "size": int(m.size), "seed": int(seed), "mse": float(per_dim.mean()),
+    return {"model": m.label or _sweep.choice("dynamics_model"), "size": int(m.size), "seed": int(seed), "mse": float(per_dim.mean()),
             **{f"mse_{n}": float(v) for n, v in zip(obs_names(cfg, env), per_dim)}, "train_s": round(train_s, 2),
             "elites": [int(e) for e in elites]}
-
-
-def model_name() -> str:
-    """The job's ``dynamics_model`` choice (``symbolic``, ``mlp``, ...), as the sweep names it."""
-    return HydraConfig.get().runtime.choices["dynamics_model"]
 
 
 def summarise(rows: List[Dict], out: pathlib.Path) -> None:

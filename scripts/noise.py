@@ -32,7 +32,6 @@ import mbrl.algorithms.pets as pets
 import numpy as np
 import omegaconf
 import torch
-from hydra.core.hydra_config import HydraConfig
 
 import _common
 import _sweep
@@ -102,7 +101,7 @@ def measure(cfg: omegaconf.DictConfig) -> dict:
     if part not in PARTS:
         raise SystemExit(f"measure.part={part!r}: use one of {', '.join(PARTS)}")
     cfg = _common.with_overrides(cfg, {"overrides.process_noise": process_noise(cfg, sigma)})
-    model_name = HydraConfig.get().runtime.choices["dynamics_model"]
+    model_name = _sweep.choice("dynamics_model")
     return (measure_nll if part == "nll" else measure_pets)(cfg, model_name, sigma)
 
 

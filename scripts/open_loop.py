@@ -21,7 +21,6 @@ from typing import Dict, List
 import numpy as np
 import omegaconf
 import torch
-from hydra.core.hydra_config import HydraConfig
 
 import _common
 import _sweep
@@ -61,7 +60,7 @@ def measure(cfg: omegaconf.DictConfig) -> dict:
     model = _common.build_model(cfg, env)
     train_s = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer)
     n_windows, nmse = score(model, test, m.steps)
-    return {"env": HydraConfig.get().runtime.choices["overrides"], "seed": seed,
+    return {"env": _sweep.choice("overrides"), "seed": seed,
             "multistep_horizon": int(cfg.dynamics_model.multistep.horizon), "steps": int(m.steps),
             "windows": n_windows, "open_loop_nmse": nmse, "train_s": round(train_s, 1)}
 

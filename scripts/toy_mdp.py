@@ -22,14 +22,12 @@ the points already measured (scripts/_sweep.py; `scripts/aggregate.py --measure 
 exp/toy_mdp` rewrites the summary alone).
 """
 import json
-import os
 import pathlib
 from typing import Dict, List
 
 import numpy as np
 import omegaconf
 import torch
-from hydra.core.hydra_config import HydraConfig
 
 import _common
 import _sweep
@@ -39,19 +37,11 @@ S_PLOT = np.linspace(-11, 11, 1101)
 PLOT_SEED = 0  # the seed whose runs toy_mdp.png shows
 
 
-def write_atomically(path: pathlib.Path, text: str) -> None:
-    """``path`` written whole or not at all (a temporary file, then ``os.replace``)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def measure(cfg: omegaconf.DictConfig) -> List[dict]:
     """One model update from ``measure.size`` random transitions, then the evaluation episodes;
     writes the members' learned reward at a = 0 and the roll-outs to ``curves/``."""
     m, seed, n = cfg.measure, cfg.seed, int(cfg.measure.size)
-    model_name = HydraConfig.get().runtime.choices["dynamics_model"]
+    model_name = _sweep.choice("dynamics_model")
     optimal = Toy1DOptimalReturn(cfg.overrides.trial_length, m.grid_step)
     np.random.seed(seed)
     torch.manual_seed(seed)
@@ -80,7 +70,7 @@ def measure(cfg: omegaconf.DictConfig) -> List[dict]:
                      "fraction_of_optimal": sum(rewards) / best_return, "reward_nmse_extrapolation": extrapolation,
                      "train_s": round(train_s, 2)})
     data = buffer.get_all()
-    write_atomically(_sweep.out_dir(cfg) / "curves" / f"{model_name}_{n}_seed{seed}.json", json.dumps({
+    _sweep.write_atomically(_sweep.out_dir(cfg) / "curves" / f"{model_name}_{n}_seed{seed}.json", json.dumps({
         "model": model_name, "random_transitions": n, "seed": int(seed),
         "elites": [int(e) for e in model.model.elite_models],
         "member_reward": member_out[..., -1].double().cpu().numpy().round(4).tolist(),

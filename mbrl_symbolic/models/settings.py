@@ -3,8 +3,7 @@
 the :class:`~mbrl_symbolic.fitting.FitSettings` of a round."""
 import logging
 import warnings
-from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import omegaconf
 from omegaconf import OmegaConf
@@ -18,7 +17,8 @@ from mbrl_symbolic.variables import Variables, target_expressions
 
 log = logging.getLogger(__name__)
 
-GroupValue = Union[None, Mapping[str, Any], omegaconf.DictConfig, Any]
+# A group as a dataclass of mbrl_symbolic.settings, a mapping, a DictConfig (Hydra's node) or None.
+GroupValue = Any
 
 # Release 0.1's per-environment aliases (overrides.<old>) -> their key in dynamics_model. Any other
 # overrides.symbolic_<key> was a regressor key: dynamics_model.regressor.<key>. Removed in 0.3.
@@ -40,21 +40,6 @@ DEPRECATED = {
     "obs_names": "variables.obs_names",
     "act_names": "variables.act_names",
 }
-
-
-@dataclass
-class Groups:
-    """The constructor's groups, typed (see :mod:`mbrl_symbolic.settings`)."""
-
-    variables: groups.VariablesConfig
-    budget: groups.BudgetConfig
-    selection: groups.SelectionConfig
-    reuse: groups.ReuseConfig
-    backend: groups.BackendConfig
-    priors: groups.PriorsConfig
-    multistep: groups.MultistepConfig
-    noise: groups.NoiseConfig
-    evaluator: groups.EvaluatorConfig
 
 
 def deprecated_keys(overrides: GroupValue) -> Dict[str, Any]:
@@ -80,7 +65,7 @@ def deprecated_keys(overrides: GroupValue) -> Dict[str, Any]:
     return found
 
 
-def build_groups(values: Mapping[str, GroupValue], deprecated: Mapping[str, Any]) -> Groups:
+def build_groups(values: Mapping[str, GroupValue], deprecated: Mapping[str, Any]) -> groups.Groups:
     """Each group from a dataclass instance, a mapping or a DictConfig (Hydra's node), or None for
     its defaults; a deprecated alias applies where the key still has its default."""
     built = {}
@@ -109,7 +94,7 @@ def build_groups(values: Mapping[str, GroupValue], deprecated: Mapping[str, Any]
         except (omegaconf.errors.OmegaConfBaseException, ValueError) as e:
             key = ".".join(filter(None, ["dynamics_model", name, getattr(e, "full_key", None)]))
             raise ConfigError(f"{key}: {str(getattr(e, 'msg', None) or e).splitlines()[0]}") from None
-    return Groups(**built)
+    return groups.Groups(**built)
 
 
 def checked_regressor(regressor: RegressorCfg, deprecated: Mapping[str, Any], fit_time_limit: Optional[float]
@@ -128,7 +113,7 @@ def checked_regressor(regressor: RegressorCfg, deprecated: Mapping[str, Any], fi
     return cfg, fit_time_limit
 
 
-def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size: int, g: Groups) -> FitSettings:
+def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size: int, g: groups.Groups) -> FitSettings:
     """The :class:`~mbrl_symbolic.fitting.FitSettings` of a :class:`SymbolicEnsemble`'s groups;
     raises :class:`~mbrl_symbolic.checks.ConfigError` naming a key that cannot work."""
     if g.multistep.horizon > 1 and variables.inputs[:len(variables.observations)] != variables.observations:
