@@ -5,7 +5,7 @@ import math
 import os
 import pathlib
 from dataclasses import dataclass, field
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Optional
 
 from mbrl_symbolic.expression import Expression, ExpressionError
 from mbrl_symbolic.front import FrontEntry
@@ -40,6 +40,8 @@ class ModelState:
             unknown; empty before the first round and for files of version 1).
         logvars: ``logvars[m][o]``, the log-variance expression of a probabilistic ensemble's
             noise model (empty for a deterministic one).
+        support: the members' data support of the epistemic variance
+            (:meth:`~mbrl_symbolic.evaluation.DataSupport.to_json`; None: none).
     """
 
     members: List[List[Expression]]
@@ -52,6 +54,7 @@ class ModelState:
     fronts: List[List[List[FrontEntry]]] = field(default_factory=list)
     errors: List[List[float]] = field(default_factory=list)
     logvars: List[List[Expression]] = field(default_factory=list)
+    support: Optional[Dict[str, List]] = None
 
 
 def _number(value: float) -> Any:
@@ -77,6 +80,7 @@ def to_document(state: ModelState, in_size: int, out_size: int) -> Dict[str, Any
                      for e in front] for front in row] for row in state.fronts],
         "errors": [[_number(e) for e in row] for row in state.errors],
         "logvars": [[e.to_json() for e in row] for row in state.logvars],
+        **({} if state.support is None else {"support": state.support}),
     }
 
 
@@ -124,6 +128,10 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
     if not isinstance(logvars, list) or (logvars and (len(logvars) != ensemble_size or any(
             not isinstance(row, list) or len(row) != out_size for row in logvars))):
         raise ModelFileError(f"logvars must be empty or {ensemble_size} lists of {out_size} expressions")
+    support = doc.get("support")
+    if support is not None and not _support_ok(support, ensemble_size, in_size, out_size):
+        raise ModelFileError(f"support must hold low, high and scale as {ensemble_size} lists of {in_size} finite "
+                             f"numbers and prior as {out_size}")
     try:
         parsed_logvars = [[Expression.from_json(e, in_size) for e in row] for row in logvars]
         parsed = [[Expression.from_json(e, in_size) for e in row] for row in members]
@@ -135,7 +143,17 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
                       output_fallback=[float(v) for v in doc["output_fallback"]], fit_rounds=doc["fit_rounds"],
                       fingerprint=doc["fingerprint"], fronts=parsed_fronts,
                       errors=[[math.nan if e is None else float(e) for e in row] for row in errors],
-                      logvars=parsed_logvars)
+                      logvars=parsed_logvars, support=support)
+
+
+def _support_ok(support: Any, ensemble_size: int, in_size: int, out_size: int) -> bool:
+    def numbers(values: Any, n: int) -> bool:
+        return isinstance(values, list) and len(values) == n and all(
+            type(v) in (int, float) and math.isfinite(v) for v in values)
+
+    return isinstance(support, dict) and numbers(support.get("prior"), out_size) and all(
+        isinstance(support.get(k), list) and len(support[k]) == ensemble_size
+        and all(numbers(row, in_size) for row in support[k]) for k in ("low", "high", "scale"))
 
 
 def _entry(doc: Any, in_size: int) -> FrontEntry:

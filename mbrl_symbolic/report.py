@@ -2,7 +2,7 @@
 candidates and noise models (``equations.json``), and the elites' equations as Markdown
 (``equations.md``)."""
 import math
-from typing import Any, Dict, Sequence
+from typing import Any, Dict, Optional, Sequence
 
 import sympy
 
@@ -25,7 +25,8 @@ def noise_term(logvar: Expression, variables: Variables, digits: int = 4) -> str
 
 def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], variables: Variables,
            fit_rounds: int, digits: int = 4, fronts: Sequence[Sequence[Sequence[FrontEntry]]] = (),
-           logvars: Sequence[Sequence[Expression]] = ()) -> Dict[str, Any]:
+           logvars: Sequence[Sequence[Expression]] = (),
+           held_out: Sequence[Sequence[Sequence[float]]] = ()) -> Dict[str, Any]:
     """Every member's equations as text and LaTeX, with the elites marked, each output's
     candidates (``fronts[m][o]``) as size, held-out mean squared error and equation, and the noise
     models of a probabilistic ensemble (``equations.json``).
@@ -38,6 +39,9 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
         digits: significant digits of the constants shown (0: all).
         fronts: ``fronts[m][o]``, the candidates (empty: none shown).
         logvars: ``logvars[m][o]``, the noise models' log-variances (empty: a deterministic model).
+        held_out: ``(inside, beyond)``, each ``[m][o]``: the laws' held-out mean squared errors on
+            unseen rows among the fitted ones and on the rows beyond them (NaN: not held out), as
+            ``held_out: {output: {inside, beyond}}`` (JSON null for NaN); empty: not shown.
     """
     entries = []
     for m, outputs in enumerate(members):
@@ -50,13 +54,25 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
         })
         if logvars:
             entries[-1]["noise"] = {str(eq.lhs): noise_term(lv, variables, digits) for eq, lv in zip(eqs, logvars[m])}
+        if held_out:
+            entries[-1]["held_out"] = {
+                str(eq.lhs): {"inside": _finite(held_out[0][m][o]), "beyond": _finite(held_out[1][m][o])}
+                for o, eq in enumerate(eqs)}
         if fronts:
             entries[-1]["fronts"] = {
-                str(eq.lhs): [{"size": c.size, "error": c.error if math.isfinite(c.error) else None,
+                str(eq.lhs): [{"size": c.size, "error": _finite(c.error),
                                "equation": str(variables.equation(o, c.expression, digits).rhs)} for c in front]
                 for o, (eq, front) in enumerate(zip(eqs, fronts[m]))}
     return {"fit_rounds": fit_rounds, "elite_models": list(elites), "inputs": list(variables.inputs),
             "members": entries}
+
+
+def _shown(value: Optional[float]) -> str:
+    return "not measured" if value is None else f"{value:.2g}"
+
+
+def _finite(value: float) -> Optional[float]:
+    return float(value) if math.isfinite(value) else None
 
 
 def markdown(report: Dict[str, Any]) -> str:
@@ -67,5 +83,7 @@ def markdown(report: Dict[str, Any]) -> str:
             lines += [f"## Member {entry['member']} (elite)", ""]
             lines += [f"$$ {lhs} = {rhs} $$" for lhs, rhs in entry["latex"].items()]
             lines += [f"- noise of {lhs}: `{term}`" for lhs, term in entry.get("noise", {}).items()]
+            lines += [f"- held-out mean squared error of {lhs}: {_shown(e['inside'])} on unseen rows inside the data, "
+                      f"{_shown(e['beyond'])} beyond it" for lhs, e in entry.get("held_out", {}).items()]
             lines.append("")
     return "\n".join(lines)

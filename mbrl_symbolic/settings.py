@@ -44,6 +44,14 @@ class SelectionRule(str, enum.Enum):
     mdl = "mdl"
 
 
+class Holdout(str, enum.Enum):
+    """Which held-out rows choose each member's expression (see
+    :func:`mbrl_symbolic.fitting.round.shell_split`)."""
+
+    out_of_bag = "out_of_bag"
+    shell = "shell"
+
+
 class FitBackendName(str, enum.Enum):
     serial = "serial"
     processes = "processes"
@@ -85,17 +93,31 @@ class BudgetConfig:
 
 @dataclass
 class SelectionConfig:
-    """How each member's expression is chosen from the search's candidates, on its out-of-bag rows."""
+    """How each member's expression is chosen from the search's candidates, on held-out rows."""
 
     rule: SelectionRule = _doc(
         "one_se: the smallest candidate within one standard error of the lowest held-out error; best: the "
         "lowest held-out error; bic, mdl: the lowest criterion.", SelectionRule.one_se)
+    holdout: Holdout = _doc(
+        "shell: the rows whose observations lie farthest from the data's centre (shell_fraction of them) are "
+        "held out of the search, which stops and chooses on them, so the chosen law must hold beyond the rows "
+        "it was fitted on; its constants are then refitted on all the member's rows. out_of_bag: the rows "
+        "other members drew, interleaved with the member's own.", Holdout.shell)
+    pool: bool = _doc(
+        "Each member chooses among every member's candidates for an output (on its own held-out rows, constants "
+        "then refitted on its own rows), so a law one member's search found serves all; false: its own only.",
+        True)
+    shell_fraction: float = _doc(
+        "The fraction of the distinct rows that form the shell (with fewer than 3 such rows a round uses "
+        "out_of_bag).", 0.2)
     pole_margin: Optional[float] = _doc(
         "With `div` among the symbols: pass over candidates whose divisor has a zero in the data's box "
         "widened by this fraction of its width on each side, where the planner samples. null: keep them.", 0.5)
 
     def __post_init__(self):
         _check("selection.pole_margin", self.pole_margin)
+        check_number(f"{DYNAMICS_MODEL}.selection.shell_fraction", self.shell_fraction, low=0, high=1, strict=True,
+                     strict_high=True)
 
 
 @dataclass
@@ -164,6 +186,14 @@ class NoiseConfig:
         "rows: constant, heteroscedastic (a searched function of the inputs) or auto (heteroscedastic where "
         "it predicts held-out residuals better). forward then returns (mean, logvar), the planner samples "
         "from it, and scores and elites use the Gaussian NLL. null: a deterministic ensemble.")
+    epistemic: float = _doc(
+        "With a noise model: each output's variance also grows with the distance of the input beyond the box "
+        "of the member's fitted inputs (per input, in its standard deviations d), by epistemic x the target's "
+        "variance x (1 - exp(-d^2/2)), so the planner's particles spread where the model has no data. 0: off. "
+        "A deterministic ensemble has no variance to add it to; its members' disagreement is its spread.", 0.0)
+
+    def __post_init__(self):
+        _check("noise.epistemic", self.epistemic, optional=False)
 
 
 @dataclass

@@ -69,6 +69,8 @@ SELECTS = {
     ("dynamics_model", "sindy"): {"dynamics_model._target_": "mbrl_symbolic.SymbolicEnsemble",
                                   "dynamics_model.regressor._target_": "mbrl_symbolic.regressors.SINDyRegressor"},
     ("overrides", "pets_toy_1d"): {"overrides.env": "toy_1d", "overrides.env_cfg._target_": "mbrl_symbolic.envs.Toy1DEnv"},
+    ("overrides", "pets_pendulum"): {"overrides.env": "gym___Pendulum-v1", "overrides.learned_rewards": True,
+                                     "algorithm.initial_exploration_steps": 200},
     ("symbolic_regressor", "operon"): {"dynamics_model.regressor._target_": "mbrl_symbolic.regressors.OperonRegressor"},
     ("symbolic_regressor", "sindy"): {"dynamics_model.regressor._target_": "mbrl_symbolic.regressors.SINDyRegressor"},
     ("symbolic_regressor", "operon_paper"): {"dynamics_model.regressor.population_size": 5000,

@@ -46,3 +46,20 @@ def test_noise_scores_calibration_and_runs_pets(tmp_path):
     assert [line.split(" | ")[2] for line in (out / "noise_summary.md").read_text().splitlines()[2:]] == \
         ["symbolic_gaussian", "gaussian_mlp_ensemble"]
     assert (out / "noise_pets_summary.md").read_text().count("| symbolic") == 2
+
+
+def test_new_initial_conditions_scores_both_starts_of_each_system_and_selection(tmp_path):
+    out = tmp_path / "out"
+    run_script("new_initial_conditions.py", ["-m", "seed=0", "measure.system=spring,pendulum", "measure.steps=40",
+                                             "dynamics_model.selection.pool=true,false", f"measure.out={out}",
+                                             f"root_dir={tmp_path / 'exp'}", *TINY_SYMBOLIC], tmp_path)
+    table = sweep_rows(out)
+    assert sorted((r["system"], r["selection"]) for r in table) == [
+        ("pendulum", "shell"), ("pendulum", "shell + pool"), ("spring", "shell"), ("spring", "shell + pool")]
+    for r in table:
+        assert r["r2_same_start"] <= 1 and r["r2_new_start"] <= 1
+        assert r["holds_new_start"] == (r["r2_new_start"] >= 0.9)
+    spring = [r for r in table if r["system"] == "spring"]
+    assert all(r["holds_same_start"] and r["holds_new_start"] for r in spring), spring  # a linear law extrapolates
+    summary = (out / "new_initial_conditions_summary.md").read_text()
+    assert summary.count("| spring |") == 2 and "| **all** | shell + pool |" in summary

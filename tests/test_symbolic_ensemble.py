@@ -34,11 +34,11 @@ COUNTING = {"_target_": "test_symbolic_ensemble.CountingSINDy", "degree": 2, "n_
 SINDY = {"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 2, "n_frequencies": 1}
 
 
-def make_model(regressor=None, ensemble_size=4, propagation="random_model", seed=0, num_elites=2):
+def make_model(regressor=None, ensemble_size=4, propagation="random_model", seed=0, num_elites=2, selection=None):
     ensemble = SymbolicEnsemble(
         in_size=2, out_size=2, device="cpu", regressor=regressor or TINY_OPERON,
         ensemble_size=ensemble_size, propagation_method=propagation, seed=seed,
-        variables={"obs_names": ["s"], "act_names": ["a"]}, reuse={"tolerance": None})
+        variables={"obs_names": ["s"], "act_names": ["a"]}, reuse={"tolerance": None}, selection=selection)
     return mbrl.models.OneDTransitionRewardModel(
         ensemble, target_is_delta=True, normalize=False, learned_rewards=True, num_elites=num_elites)
 
@@ -115,7 +115,8 @@ def _previous_round(model, quality):
 
 @pytest.mark.parametrize("previous", [None, [3e-3, 1e-3, 2e-3, 0.0]])
 def test_elites_are_the_best_current_members_whatever_the_previous_round_scored(previous):
-    model = make_model(SINDY, ensemble_size=len(NOISE), num_elites=2)
+    # Each member its own noise: pooling would let the noisier members take the cleaner ones' laws.
+    model = make_model(SINDY, ensemble_size=len(NOISE), num_elites=2, selection={"pool": False})
     if previous is not None:  # better than this round's fits, and ranked the other way round
         _previous_round(model, previous)
     train, val = _batches(60, seed=0)

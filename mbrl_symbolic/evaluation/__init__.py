@@ -1,14 +1,16 @@
 """Evaluating an ensemble's expressions on tensors: the protocol (:mod:`.base`), the flat constant
 vector's layout (:mod:`.constants`), the traced torch path (:mod:`.traced`), the compiled planner
-path (:mod:`.compiled`), the output guard and the noise models' log-variances."""
+path (:mod:`.compiled`), the output guard, the noise models' log-variances and the members' data support."""
 from .base import Evaluator
 from .compiled import CompiledEvaluator
 from .constants import constant_offsets, flat_constants, members_with_constants
 from .guard import OutputGuard
 from .log_variance import LogVariance
+from .support import DataSupport
 from .traced import TracedEvaluator, compile_expression
 
 EVALUATORS = {"compiled": CompiledEvaluator, "torch": TracedEvaluator}
 
-__all__ = ["EVALUATORS", "CompiledEvaluator", "Evaluator", "LogVariance", "OutputGuard", "TracedEvaluator",
+__all__ = ["EVALUATORS", "CompiledEvaluator", "DataSupport", "Evaluator", "LogVariance", "OutputGuard",
+           "TracedEvaluator",
            "compile_expression", "constant_offsets", "flat_constants", "members_with_constants"]

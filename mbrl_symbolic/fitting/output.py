@@ -6,7 +6,7 @@ Everything here is a plain function of plain data, so a fit backend can run it i
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
@@ -34,6 +34,13 @@ class FitSettings:
     Attributes:
         regressor: the regressor's Hydra node (see :mod:`mbrl_symbolic.regressors`).
         selection: how one candidate is chosen (:func:`~mbrl_symbolic.front.select_from_front`).
+        holdout: ``out_of_bag`` or ``shell``: which rows each member's search is held out on
+            (:func:`~mbrl_symbolic.fitting.round.shell_split`).
+        shell_fraction: the shell's share of the distinct rows.
+        shell_inputs: the leading inputs (the observations) whose distance from the data's centre
+            defines the shell; None: all inputs.
+        pool: each member then chooses among every member's candidates for the output
+            (:mod:`mbrl_symbolic.fitting.pooling`).
         pole_margin: candidates with a pole in the data's box widened by this fraction of its
             width on each side are passed over (:func:`has_pole`); None keeps them.
         search_rows: the search sees at most this many of the member's rows (and of its held-out
@@ -62,6 +69,10 @@ class FitSettings:
 
     regressor: omegaconf.DictConfig
     selection: str = "one_se"
+    holdout: str = "out_of_bag"
+    shell_fraction: float = 0.2
+    shell_inputs: Optional[int] = None
+    pool: bool = False
     pole_margin: Optional[float] = None
     search_rows: Optional[int] = None
     reuse_tolerance: Optional[float] = None
@@ -81,8 +92,10 @@ class OutputFit:
     """One output's result: the expression over the raw inputs, the candidates it was chosen from
     (raw inputs, held-out errors in the target's units), its own held-out mean squared error (NaN
     without held-out rows), whether the time limit stopped the search, whether the previous
-    round's expression was kept, the fit's wall-clock seconds, and the log-variance expression of
-    its noise model (None for a deterministic model)."""
+    round's expression was kept, the fit's wall-clock seconds, the log-variance expression of
+    its noise model (None for a deterministic model), and the chosen law's mean squared errors,
+    before any refit on the held-out rows, on unseen rows among the fitted ones (``inside``) and
+    on the rows beyond them (``beyond``, NaN unless the shell was held out)."""
 
     expression: Expression
     front: List[FrontEntry]
@@ -91,6 +104,8 @@ class OutputFit:
     reused: bool = False
     seconds: float = 0.0
     logvar: Optional[Expression] = None
+    inside: float = math.nan
+    beyond: float = math.nan
 
 
 def whole_seconds(seconds: float) -> int:
@@ -102,11 +117,14 @@ def whole_seconds(seconds: float) -> int:
 
 def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,
                max_time: Optional[int] = None, held_out: Optional[Rows] = None,
-               previous: Optional[Tuple[Expression, float]] = None, output: int = 0) -> OutputFit:
+               previous: Optional[Tuple[Expression, float]] = None, output: int = 0,
+               beyond: Optional[Rows] = None) -> OutputFit:
     """:func:`fit_mean`, then, for a probabilistic model, the noise model of its residuals on the
-    held-out rows (the training rows when there are fewer than 2)."""
+    held-out rows inside (the training rows when there are fewer than 2)."""
     begin = time.perf_counter()
-    fit = fit_mean(x, t, settings, random_state, max_time, held_out, previous, output)
+    fit = fit_mean(x, t, settings, random_state, max_time, held_out, previous, output, beyond)
+    if beyond is None:
+        fit.inside = fit.error
     if settings.noise_model is not None:
         rows = held_out if held_out is not None and len(held_out[1]) >= 2 else (x, t)
         residuals = rows[1] - _values(fit.expression, rows[0])
@@ -126,14 +144,27 @@ def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state
 
 def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,
              max_time: Optional[int] = None, held_out: Optional[Rows] = None,
-             previous: Optional[Tuple[Expression, float]] = None, output: int = 0) -> OutputFit:
+             previous: Optional[Tuple[Expression, float]] = None, output: int = 0,
+             beyond: Optional[Rows] = None) -> OutputFit:
     """Fits output ``output``'s target ``t`` (N,) over inputs ``x`` (N, D), both finite, with
-    optional held-out rows ``(x_val (M, D), t_val (M,))``: the user's known expression if there is
-    one (constants refitted if ``settings.refit_known``), else the previous round's ``(expression,
-    held-out error)`` if :func:`reuse` keeps it, else one search. When the regressor returns
-    candidates (``front_``), each is put in raw inputs and compact canonical form, the user's seed
-    expressions for this output join them, and one is chosen by ``settings.selection`` on the
-    sizes a reader sees, passing over candidates with poles."""
+    optional held-out rows ``(x_val (M, D), t_val (M,))``, unseen rows among ``x``'s: the user's
+    known expression if there is one (constants refitted if ``settings.refit_known``), else the
+    previous round's ``(expression, held-out error)`` if :func:`reuse` keeps it, else one search.
+    When the regressor returns candidates (``front_``), each is put in raw inputs and compact
+    canonical form, the user's seed expressions for this output join them, and one is chosen by
+    ``settings.selection`` on the sizes a reader sees, passing over candidates with poles.
+
+    With rows ``beyond`` the ones of ``x`` (the shell of :func:`~mbrl_symbolic.fitting.round.shell_split`),
+    those take the held-out rows' part in the search, the reuse and the choice, and the chosen
+    law's constants are then refitted on ``x`` and ``beyond`` together."""
+    if beyond is not None:
+        fit = fit_mean(x, t, settings, random_state, max_time, beyond, previous, output)
+        fit.inside, fit.beyond = mse(fit.expression, held_out), fit.error
+        known = settings.known[output] if output < len(settings.known) else None
+        if known is None or settings.refit_known:
+            refitted = refit_constants(fit.expression, np.concatenate([x, beyond[0]]), np.concatenate([t, beyond[1]]))
+            fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
+        return fit
     begin = time.perf_counter()
     known = settings.known[output] if output < len(settings.known) else None
     if known is not None:
@@ -199,8 +230,15 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
         expr = raw(fitted_expression(estimator))
         front = [FrontEntry(expr, size(expr))]
     if len(t_s) < len(t):  # the search saw a sample: its constants come from all rows
-        expr = refit_constants(expr, x, t)
+        refitted = refit_constants(expr, x, t)
+        front, expr = with_refit(front, expr, refitted), refitted
     return OutputFit(expr, front, mse(expr, held_out), bound, seconds=time.perf_counter() - begin)
+
+
+def with_refit(front: List[FrontEntry], chosen: Expression, refitted: Expression) -> List[FrontEntry]:
+    """``front`` with the chosen candidate shown with its refitted constants (its held-out scores
+    are the ones it was chosen by), so that the law a reader sees is among its candidates."""
+    return [replace(e, expression=refitted) if e.expression == chosen else e for e in front]
 
 
 def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out: Rows, tolerance: float
@@ -219,7 +257,7 @@ def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out
 
 def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expression:
     """``expr`` with its constants refitted to ``t`` (N,) on ``x`` (N, D) by least squares
-    (Levenberg-Marquardt from the current values, scipy, at most 50 evaluations), or ``expr``
+    (scipy's trust-region reflective method from the current values, at most 50 evaluations), or ``expr``
     itself when that does not lower the squared error or leaves a non-finite prediction."""
     k = len(expr.constants)
     if k == 0 or len(t) < 1:
@@ -249,10 +287,11 @@ def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expressio
     if not np.isfinite(before).all():
         return expr
     try:
-        # From a law that still holds LM converges in a few steps; the cap bounds a round's cost
-        # where it does not (each step costs a Jacobian of all rows).
-        fit = scipy.optimize.least_squares(residual, start, jac=jacobian, method="lm" if len(t) >= k else "trf",
-                                           max_nfev=50)
+        # From a law that still holds this converges in a few steps; the cap bounds a round's cost
+        # where it does not (each step costs a Jacobian of all rows). Trust-region reflective, not
+        # "lm": scipy 1.17's MINPACK gives other steps from the same residuals and Jacobian from
+        # one call to the next, so on an ill-conditioned law the same rows gave other constants.
+        fit = scipy.optimize.least_squares(residual, start, jac=jacobian, method="trf", max_nfev=50)
     except (ValueError, np.linalg.LinAlgError):
         return expr
     after = residual(fit.x)

@@ -1,8 +1,10 @@
 """One training round as a plain function: each member's rows in, ``[member][output]`` expressions out.
 
 A round runs one fit per (member, output) (:func:`~mbrl_symbolic.fitting.output.fit_output`), with
-the member's out-of-bag rows (rows other members drew and this one did not) as held-out rows for
-early stopping, model selection and the reuse of the previous round's laws. The fits run on a
+held-out rows for early stopping, model selection and the reuse of the previous round's laws: the
+shell of the data (:func:`shell_split`), which no member's search sees, or the member's out-of-bag
+rows (rows other members drew and this one did not); then, with ``pool``, each member chooses
+among all members' candidates (:mod:`.pooling`). The fits run on a
 backend (:mod:`mbrl_symbolic.backends`) and are seeded from ``(seed, member, output,
 round_index)``; rows with NaN or inf are dropped and counted; an optional time limit bounds the
 whole round; a progress bar shows it on a terminal.
@@ -24,6 +26,7 @@ from mbrl_symbolic.front import FrontEntry
 
 from . import multistep
 from .output import FitSettings, OutputFit, Rows, fit_output, mse, whole_seconds
+from .pooling import pool_output
 
 Previous = Tuple[List[List[Expression]], List[List[float]]]
 
@@ -43,6 +46,9 @@ class RoundResult:
         fit_seconds: ``fit_seconds[m][o]``, each fit's wall-clock seconds.
         logvars: ``logvars[m][o]``, the noise model's log-variance expression (empty for a
             deterministic model).
+        inside, beyond: ``[m][o]``, the chosen law's mean squared error on unseen rows among the
+            fitted ones (out of bag) and on the rows beyond them (the shell; NaN unless
+            ``holdout`` is ``shell``), before its constants saw the shell.
         target_low, target_high, target_mean: per output (shape (out,)), over every member's
             finite rows.
         rows: finite training rows per member.
@@ -57,6 +63,8 @@ class RoundResult:
     reused: List[List[bool]]
     fit_seconds: List[List[float]]
     logvars: List[List[Expression]]
+    inside: List[List[float]]
+    beyond: List[List[float]]
     target_low: np.ndarray
     target_high: np.ndarray
     target_mean: np.ndarray
@@ -86,6 +94,35 @@ def out_of_bag(data: Sequence[Rows]) -> List[Rows]:
         extra = union[[r.tobytes() not in seen for r in union]]
         out.append((extra[:, :width], extra[:, width:]))
     return out
+
+
+def shell_split(data: Sequence[Rows], fraction: float, inputs: Optional[int] = None
+                ) -> Optional[Tuple[List[Rows], Rows]]:
+    """Holds out the rows beyond the others: the ``fraction`` of the members' distinct rows whose
+    first ``inputs`` inputs (all with None) lie farthest from their mean, in standard deviations
+    per input (Euclidean). Planners and new initial conditions take a model there first, so a law
+    chosen on these rows has to hold beyond the ones it was fitted on.
+
+    Returns:
+        per member, its rows without the shell's; and the shell's rows, or None when the shell or
+        what is left of the data would have fewer than 3 distinct rows.
+    """
+    width = data[0][0].shape[1]
+    rows = [np.ascontiguousarray(np.concatenate([x, y], axis=1)) for x, y in data]
+    union = np.unique(np.concatenate(rows), axis=0)
+    n_shell = int(fraction * len(union))
+    if n_shell < 3 or len(union) - n_shell < 3:
+        return None
+    z = union[:, :width][:, :inputs]
+    std = z.std(axis=0)
+    distance = np.linalg.norm((z - z.mean(axis=0)) / np.where(std > 1e-12, std, 1.0), axis=1)
+    shell = union[np.argsort(-distance, kind="stable")[:n_shell]]
+    keys = {r.tobytes() for r in shell}
+    inner = []
+    for own in rows:
+        kept = own[[r.tobytes() not in keys for r in own]]
+        inner.append((kept[:, :width], kept[:, width:]))
+    return inner, (shell[:, :width], shell[:, width:])
 
 
 def fit_seed(seed: int, member: int, output: int, round_index: int) -> int:
@@ -132,17 +169,30 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                              "check the environment's observations and rewards.")
         finite_data.append((x[finite], y[finite]))
     held_out = out_of_bag(finite_data)
+    search_data, inside, shell = finite_data, held_out, None
+    split = shell_split(finite_data, settings.shell_fraction, settings.shell_inputs) \
+        if settings.holdout == "shell" else None
+    if split is not None:
+        (search_data, shell), keys = split, {r.tobytes() for r in np.concatenate(split[1], axis=1)}
+        inside = []
+        for x_val, y_val in held_out:
+            kept = [np.concatenate([a, b]).tobytes() not in keys for a, b in zip(x_val, y_val)]
+            inside.append((x_val[kept], y_val[kept]))
+    elif settings.holdout == "shell":
+        log.info("too few distinct rows for a shell of %g of them: the search holds out out-of-bag rows",
+                 settings.shell_fraction)
     n_fits = n_members * n_outputs
     share = None if time_limit is None else whole_seconds(min(time_limit, time_limit * backend.n_jobs / n_fits))
 
     def job(m: int, o: int) -> FitJob:
-        (x, y), (x_val, y_val) = finite_data[m], held_out[m]
+        (x, y), (x_val, y_val) = search_data[m], inside[m]
         max_time = share
         if time_limit is not None and backend.sequential:
             max_time = whole_seconds((start + time_limit - time.perf_counter()) / (n_fits - m * n_outputs - o))
         before = None if previous is None else (previous[0][m][o], previous[1][m][o])
         return FitJob(f"member {m} {names[o]}", fit_output,
-                      (x, y[:, o], settings, fit_seed(seed, m, o, round_index), max_time, (x_val, y_val[:, o]), before, o))
+                      (x, y[:, o], settings, fit_seed(seed, m, o, round_index), max_time, (x_val, y_val[:, o]), before,
+                       o, None if shell is None else (shell[0], shell[1][:, o])))
 
     jobs = [(m, o) for m in range(n_members) for o in range(n_outputs)]
     with tqdm.tqdm(total=n_fits, desc=f"symbolic fit {round_index + 1}", unit="fit", leave=False,
@@ -156,6 +206,19 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         else:
             results = backend.map([job(m, o) for m, o in jobs], done=lambda i: bar.update())
     fits: List[List[OutputFit]] = [results[m * n_outputs:(m + 1) * n_outputs] for m in range(n_members)]
+    if settings.pool:
+        taken = 0
+        for o in range(n_outputs):
+            if o < len(settings.known) and settings.known[o] is not None:
+                continue
+            own = [(x, y[:, o]) for x, y in finite_data]
+            if shell is None:
+                choose, within = [(x, y[:, o]) for x, y in inside], [None] * n_members
+            else:
+                choose, within = [(shell[0], shell[1][:, o])] * n_members, [(x, y[:, o]) for x, y in inside]
+            taken += pool_output([row[o] for row in fits], own, choose, within, settings,
+                                 fit_seed(seed, n_members, o, round_index))
+        log.info("pooled candidates: %d of %d fits chose another member's candidate", taken, n_fits)
     all_y = np.concatenate([y for _, y in finite_data])
     if settings.multistep_horizon > 1:
         start_tuning, n_windows, kept = time.perf_counter(), 0, 0
@@ -194,16 +257,28 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                     "this machine's speed", time_bound, n_fits, time_limit)
     sizes = [int(np.median([size(fits[m][o].expression) for m in range(n_members)])) for o in range(n_outputs)]
     kept = [sum(fits[m][o].reused for m in range(n_members)) for o in range(n_outputs)]
-    log.info("symbolic fit %d: %d members x %d outputs on %s rows (%s out of bag) in %.1f s; nodes per output "
+    log.info("symbolic fit %d: %d members x %d outputs on %s rows (%s out of bag%s) in %.1f s; nodes per output "
              "(median over members): %s; kept from the last round (of %d members): %s", round_index + 1, n_members,
              n_outputs, "/".join(str(len(y)) for _, y in finite_data), "/".join(str(len(y)) for _, y in held_out),
-             wall, dict(zip(names, sizes)), n_members, dict(zip(names, kept)))
+             "" if shell is None else f", {len(shell[1])} in the held-out shell", wall, dict(zip(names, sizes)),
+             n_members, dict(zip(names, kept)))
+    variance = np.maximum(all_y.var(axis=0), 1e-300)
+    within = [np.median([f[o].inside for f in fits]) / variance[o] for o in range(n_outputs)]
+    if shell is None:
+        log.info("held-out NMSE on out-of-bag rows (median over members; the rows beyond the fit are not held "
+                 "out): %s", ", ".join(f"{names[o]} {within[o]:.2g}" for o in range(n_outputs)))
+    else:
+        log.info("held-out NMSE inside / beyond the fitted rows (median over members): %s", ", ".join(
+            f"{names[o]} {within[o]:.2g} / {np.median([f[o].beyond for f in fits]) / variance[o]:.2g}"
+            for o in range(n_outputs)))
     return RoundResult(members=[[f.expression for f in row] for row in fits],
                        fronts=[[f.front for f in row] for row in fits],
                        errors=[[f.error for f in row] for row in fits],
                        reused=[[f.reused for f in row] for row in fits],
                        fit_seconds=[[f.seconds for f in row] for row in fits],
                        logvars=[[f.logvar for f in row] for row in fits] if settings.noise_model else [],
+                       inside=[[f.inside for f in row] for row in fits],
+                       beyond=[[f.beyond for f in row] for row in fits],
                        target_low=all_y.min(axis=0), target_high=all_y.max(axis=0), target_mean=all_y.mean(axis=0),
                        rows=[len(y) for _, y in finite_data], dropped_rows=dropped, time_bound_fits=time_bound,
                        wall_s=wall)

@@ -8,7 +8,7 @@ import sympy
 import torch
 
 from mbrl_symbolic import persistence
-from mbrl_symbolic.evaluation import LogVariance
+from mbrl_symbolic.evaluation import DataSupport, LogVariance
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.persistence import ModelFileError, ModelState
 from mbrl_symbolic.report import markdown, report
@@ -28,7 +28,8 @@ class ModelFiles:
         g = self.guard
         state = ModelState(self.expressions(), list(self.elite_models), g.output_low.tolist(), g.output_high.tolist(),
                            g.output_fallback.tolist(), self.fit_rounds, self._fingerprint, self.fronts, self.errors,
-                           self.noise_expressions())
+                           self.noise_expressions(), None if self._noise is None or self._noise.support is None
+                           else self._noise.support.to_json())
         return persistence.to_document(state, self.in_size, self.out_size)
 
     def set_extra_state(self, state: Dict[str, Any]):
@@ -43,7 +44,8 @@ class ModelFiles:
         self.fit_rounds, self._fingerprint, self._pending = parsed.fit_rounds, parsed.fingerprint, []
         self.fronts, self.errors = parsed.fronts, parsed.errors
         if self._noise is not None:
-            self._noise = LogVariance(parsed.logvars, self.device)
+            support = None if parsed.support is None else DataSupport.from_json(parsed.support, self.device)
+            self._noise = LogVariance(parsed.logvars, self.device, support)
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # The constants' shape depends on the expressions: rebuild them before torch copies values.
@@ -82,7 +84,11 @@ class ModelFiles:
         return self.variables.equations(self.expressions()[member], digits or 0)
 
     def equation_report(self, digits: int = 4) -> Dict[str, Any]:
-        """Every member's equations (text and LaTeX) and the elites, as written to ``equations.json``."""
+        """Every member's equations (text and LaTeX) and the elites, as written to ``equations.json``,
+        with each output's held-out errors inside and beyond the fitted rows when this process
+        fitted the model (a loaded model file does not hold them)."""
         self._ensure_fitted()
+        last = self.last_round
+        held_out = () if last is None else (last.inside, last.beyond)
         return report(self.expressions(), self.elite_models, self.variables, self.fit_rounds, digits,
-                                self.fronts, self.noise_expressions())
+                      self.fronts, self.noise_expressions(), held_out)

@@ -123,8 +123,12 @@ def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size:
         "priors.known_equations", {k: [v] for k, v in (g.priors.known_equations or {}).items()}, variables, in_size)
     seeds = target_expressions("priors.seed_equations", g.priors.seed_equations or {}, variables, in_size)
     noise = None if g.noise.model is None else g.noise.model.value
+    observed = variables.inputs[:len(variables.observations)] == variables.observations
     return FitSettings(
-        regressor, g.selection.rule.value, g.selection.pole_margin, g.budget.search_rows, g.reuse.tolerance,
+        regressor, g.selection.rule.value, g.selection.holdout.value, g.selection.shell_fraction,
+        len(variables.observations) if observed else None, g.selection.pool, g.selection.pole_margin,
+        g.budget.search_rows,
+        g.reuse.tolerance,
         known=tuple(k[0] if k else None for k in known), refit_known=g.priors.known_mode == groups.KnownMode.refit,
         seeds=tuple(map(tuple, seeds)), multistep_horizon=g.multistep.horizon,
         multistep_iterations=g.multistep.iterations, delta=tuple(variables.delta), noise_model=noise,

@@ -11,7 +11,8 @@ from mbrl.models import Ensemble
 
 from mbrl_symbolic.backends import Backend, make_backend
 from mbrl_symbolic.checks import ConfigError, check_choice, check_number
-from mbrl_symbolic.evaluation import EVALUATORS, Evaluator, LogVariance, OutputGuard, members_with_constants
+from mbrl_symbolic.evaluation import (EVALUATORS, DataSupport, Evaluator, LogVariance, OutputGuard,
+                                      members_with_constants)
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import RoundResult, canonical_rows, fit_round
 from mbrl_symbolic.regressors import RegressorCfg
@@ -74,6 +75,10 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
             raise ConfigError(
                 f"in_size={in_size} and out_size={out_size} (learned_rewards={v.learned_rewards}) do not describe "
                 "[obs, act] -> [obs, reward?]; leave in_size/out_size unset so MBRL-lib fills them from the env.")
+        if g.noise.epistemic and g.noise.model is None:
+            raise ConfigError("dynamics_model.noise.epistemic adds to a noise model's variance, and this ensemble is "
+                              "deterministic (noise.model=null): use dynamics_model=symbolic_gaussian or set "
+                              "noise.epistemic=0.")
         super().__init__(ensemble_size, device, propagation_method, deterministic=g.noise.model is None)
         self.in_size, self.out_size, self.obs_size = in_size, out_size, obs_size
         self.regressor_cfg, self.fit_time_limit = checked_regressor(regressor, legacy, g.budget.fit_time_limit)
@@ -154,7 +159,7 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
                            time_limit=self.fit_time_limit, previous=previous, backend=self._backend, names=names)
         self._set_expressions(result.members)
         if self._noise is not None:
-            self._noise = LogVariance(result.logvars, self.device)
+            self._noise = LogVariance(result.logvars, self.device, self._support(data))
         self.fronts, self.errors, self.last_round = result.fronts, result.errors, result
         self.guard.set_band(result.target_low, result.target_high, result.target_mean)
         self.fit_rounds += 1
@@ -166,6 +171,14 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
         self.guard.nonfinite_outputs.zero_()
         self._fingerprint, self._pending = _fingerprint(data), []
         return self
+
+    def _support(self, data: Sequence[Tuple[np.ndarray, np.ndarray]]) -> Optional[DataSupport]:
+        if not self.groups.noise.epistemic:
+            return None
+        finite = [np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1) for x, y in data]
+        return DataSupport.of([x[f] for (x, _), f in zip(data, finite)],
+                              np.concatenate([y[f] for (_, y), f in zip(data, finite)]), self.groups.noise.epistemic,
+                              self.device)
 
     def predict(self, x: Array, clip: bool = True) -> np.ndarray:
         """Every member's outputs on raw inputs ``x`` (N, in_size): (E, N, out_size) float64 means;

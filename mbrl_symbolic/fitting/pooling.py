@@ -1,0 +1,76 @@
+"""One output's candidates pooled across the ensemble: each member chooses among every member's
+search results on its own held-out rows.
+
+The members' searches differ in seed and bootstrap rows, and a hard law is often found by one or two
+of them only (the toy MDP's reward: the best elite has it, most members a local fit). Pooling lets
+every member choose it; each member's expression is still chosen on its own held-out rows and its
+constants refitted on its own rows, so the ensemble keeps its bootstrap spread in the constants.
+"""
+import math
+from dataclasses import replace
+from typing import List, Optional, Sequence
+
+import numpy as np
+
+from mbrl_symbolic.expression import Expression
+from mbrl_symbolic.front import FrontEntry, select_from_front
+
+from .output import FitSettings, OutputFit, Rows, _values, has_pole, mse, refit_constants
+
+
+def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequence[Rows],
+                inside: Sequence[Optional[Rows]], settings: FitSettings, seed: int) -> int:
+    """Rechooses one output's expression of every member among all members' candidates.
+
+    Args:
+        fits: per member, its fit of this output (changed in place where another member's
+            candidate wins: expression, errors, and that candidate appended to its front).
+        own: per member, all its rows ``(x (N, D), t (N,))``, which the chosen candidate's
+            constants are refitted on.
+        held_out: per member, the rows it chooses on (its shell, or its out-of-bag rows).
+        inside: per member, its out-of-bag rows inside the shell (None: ``held_out`` are those).
+        settings: the round's settings (``selection``, ``pole_margin``).
+        seed: seeds the pole check.
+
+    Returns:
+        how many members took another member's candidate.
+    """
+    pool: List[FrontEntry] = []
+    seen = set()
+    for fit in fits:
+        for entry in fit.front:
+            if _key(entry.expression) not in seen:
+                seen.add(_key(entry.expression))
+                pool.append(entry)
+    changed, scored = 0, {}  # members that choose on the same rows (the shell) score the pool once
+    for m, fit in enumerate(fits):
+        x_val, t_val = held_out[m]
+        if len(t_val) < 3 or fit.reused:
+            continue
+        if id(x_val) not in scored:
+            scored[id(x_val)] = [FrontEntry.scored(e.expression, e.size, (_values(e.expression, x_val) - t_val) ** 2)
+                                 for e in pool]
+        candidates = scored[id(x_val)]
+        if settings.pole_margin is not None:
+            rows = np.concatenate([own[m][0], x_val])
+            low, high = rows.min(axis=0), rows.max(axis=0)
+            box = (low - settings.pole_margin * (high - low), high + settings.pole_margin * (high - low))
+            candidates = [c for c in candidates if not has_pole(c.expression, box, seed)] or candidates
+        candidates.sort(key=lambda c: (c.size, c.error))
+        chosen = candidates[select_from_front(candidates, settings.selection)]
+        if _key(chosen.expression) in {_key(e.expression) for e in fit.front}:
+            continue  # its own candidate: the member's own choice on the same rows stands
+        changed += 1
+        fit.expression = refit_constants(chosen.expression, *own[m])
+        fit.front = sorted(fit.front + [replace(chosen, expression=fit.expression)], key=lambda e: (e.size, e.error))
+        if inside[m] is None:  # out-of-bag rows: not the member's own, so still held out after the refit
+            fit.error = fit.inside = mse(fit.expression, held_out[m])
+            fit.beyond = math.nan
+        else:  # the shell is among its own rows: its errors are the candidate's, before the refit
+            fit.error = fit.beyond = chosen.error
+            fit.inside = mse(chosen.expression, inside[m])
+    return changed
+
+
+def _key(expression: Expression) -> tuple:
+    return expression.nodes  # constants' values are nodes too

@@ -1,0 +1,144 @@
+"""Laws chosen on the rows beyond the fit (selection.holdout=shell), the errors inside and beyond
+that every round reports, and the epistemic variance beyond each member's data (noise.epistemic)."""
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import TINY_OPERON
+from mbrl_symbolic import ConfigError, SymbolicEnsemble
+from mbrl_symbolic.evaluation import DataSupport
+from mbrl_symbolic.expression import Expression
+from mbrl_symbolic.fitting import FitSettings, OutputFit
+from mbrl_symbolic.fitting.pooling import pool_output
+from mbrl_symbolic.fitting.round import shell_split
+from mbrl_symbolic.front import FrontEntry
+
+SINDY_LINEAR = {"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 1, "n_frequencies": 0}
+
+
+def _bootstrap(x, y, members, seed=0):
+    index = np.random.default_rng(seed).integers(0, len(x), (members, len(x)))
+    return x[index], y[index]
+
+
+def test_the_shell_is_the_rows_whose_observations_lie_farthest_from_the_centre():
+    # Inputs [obs, act]: the action column is wide, but only the observation column defines the shell.
+    obs = np.arange(20.0)[:, None]
+    x = np.concatenate([obs, 100.0 * np.random.default_rng(0).uniform(-1, 1, (20, 1))], axis=1)
+    y = obs ** 2
+    data = [(x[:12], y[:12]), (x[8:], y[8:])]
+    inner, (shell_x, shell_y) = shell_split(data, 0.2, inputs=1)
+    assert sorted(shell_x[:, 0]) == [0.0, 1.0, 18.0, 19.0]
+    assert np.array_equal(shell_y[:, 0], shell_x[:, 0] ** 2)
+    assert sorted(inner[0][0][:, 0]) == list(range(2, 12)) and sorted(inner[1][0][:, 0]) == list(range(8, 18))
+    assert shell_split(data, 0.1, inputs=1) is None  # 2 rows say nothing about a law
+
+
+def test_the_shell_chooses_the_law_that_holds_beyond_the_data_more_often_than_out_of_bag_rows():
+    # x' = x + 0.0094 x^3 + noise on x in [-3, 3]; the candidates are SINDy's line and the law
+    # (suggested as a seed). A line fitted on the whole range is within noise of the law on the
+    # out-of-bag rows, which lie in that range; a line fitted inside |x| < 2.4 is not, beyond it.
+    rng = np.random.default_rng(0)
+    x = np.stack([rng.uniform(-3, 3, 2000), rng.uniform(-1, 1, 2000)], axis=1)
+    y = (x[:, 0] + 0.0094 * x[:, 0] ** 3 + rng.normal(0, 0.2, 2000))[:, None]
+    index = rng.integers(0, 2000, (7, 2000))
+    laws = {}
+    for holdout in ("out_of_bag", "shell"):
+        model = SymbolicEnsemble(2, 1, "cpu", SINDY_LINEAR, ensemble_size=7,
+                                 variables={"target_is_delta": False, "learned_rewards": False},
+                                 priors={"seed_equations": {"obs_0": ["obs_0 + 0.0094*obs_0**3"]}},
+                                 selection={"holdout": holdout, "pool": False}, budget={"fit_time_limit": None})
+        model.fit(x[index], y[index])
+        laws[holdout] = sum("**3" in str(model.equations(m)[0].rhs) for m in range(7))
+        held_out = model.equation_report()["members"][0]["held_out"]["obs_0'"]
+        assert held_out["inside"] > 0 and (held_out["beyond"] is None) == (holdout == "out_of_bag")
+    assert laws["shell"] >= 5 and laws["out_of_bag"] <= 3, laws
+
+
+def test_every_round_reports_errors_inside_and_beyond_the_fitted_rows(tmp_path, caplog):
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (120, 2))
+    y = np.stack([x[:, 0] + 0.1 * x[:, 1], np.cos(x[:, 0])], axis=1)
+    model = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, ensemble_size=2, selection={"holdout": "shell"})
+    with caplog.at_level("INFO", logger="mbrl_symbolic.fitting.round"):
+        model.fit(*_bootstrap(x, y, 2))
+    assert "held-out NMSE inside / beyond the fitted rows" in caplog.text and "in the held-out shell" in caplog.text
+    model.save(tmp_path)
+    report = json.loads((tmp_path / "equations.json").read_text())
+    for entry in report["members"]:
+        for errors in entry["held_out"].values():
+            assert np.isfinite(errors["inside"]) and np.isfinite(errors["beyond"])
+    assert "held-out mean squared error of reward: " in (tmp_path / "equations.md").read_text()
+    result = model.last_round
+    assert np.shape(result.inside) == np.shape(result.beyond) == (2, 2)
+
+
+@pytest.mark.parametrize("fraction", [0.0, 1.0, -0.1])
+def test_a_shell_fraction_outside_zero_to_one_is_refused(fraction):
+    with pytest.raises(ConfigError, match=r"selection.shell_fraction must be a number in \(0, 1\)"):
+        SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection={"shell_fraction": fraction})
+
+
+def test_the_epistemic_variance_is_zero_on_the_data_and_grows_beyond_it_per_input_scale():
+    inputs = [np.array([[0.0, 0.0], [1.0, 10.0], [2.0, 20.0]])]
+    support = DataSupport.of(inputs, np.array([[0.0], [2.0], [4.0]]), 0.5, torch.device("cpu"))
+    x = torch.tensor([[1.0, 5.0], [2.0, 20.0], [3.0, 20.0], [4.0, 20.0], [2.0, 30.0]], dtype=torch.float64)
+    v = support.variance(0, x)[:, 0].numpy()
+    prior = 0.5 * np.var([0.0, 2.0, 4.0])
+    assert v[0] == v[1] == 0.0  # inside the box, and on its edge
+    assert 0 < v[2] < v[3] < prior
+    np.testing.assert_allclose(v[2], prior * (1 - np.exp(-0.5 * (1 / np.std([0, 1, 2])) ** 2)))
+    np.testing.assert_allclose(v[4], v[2], rtol=1e-3)  # 1.22 standard deviations of either input
+    routed = support.routed([0], x, torch.zeros(5, dtype=torch.long))
+    assert torch.equal(routed, support.variance(0, x))
+
+
+def test_a_gaussian_ensemble_with_epistemic_variance_is_uncertain_beyond_its_data_only(tmp_path):
+    rng = np.random.default_rng(0)
+    x = torch.tensor(rng.uniform(-1, 1, (2, 200, 2)))
+    y = torch.stack([0.5 * x[..., 1] + 0.05 * torch.randn(2, 200, dtype=torch.float64), torch.sin(x[..., 0])], -1)
+    models = {}
+    for epistemic in (0.0, 1.0):
+        model = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, ensemble_size=2, noise={"model": "constant",
+                                                                                  "epistemic": epistemic})
+        models[epistemic] = model.fit(x, y)
+    inside, beyond = torch.tensor([[0.0, 0.0]]), torch.tensor([[3.0, 0.0]])
+    for rows in (inside, beyond):
+        plain, wide = (models[e].forward(rows, use_propagation=False)[1] for e in (0.0, 1.0))
+        if rows is inside:
+            torch.testing.assert_close(wide, plain)
+        else:
+            assert (wide > plain + 1.0).all()  # e^1 times the noise, at least
+    models[1.0].save(tmp_path)
+    loaded = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, ensemble_size=2, noise={"model": "constant", "epistemic": 1.0})
+    loaded.load(tmp_path)
+    torch.testing.assert_close(loaded.forward(beyond, use_propagation=False)[1],
+                               models[1.0].forward(beyond, use_propagation=False)[1])
+
+
+def test_epistemic_variance_on_a_deterministic_ensemble_is_refused():
+    with pytest.raises(ConfigError, match="noise.epistemic adds to a noise model's variance"):
+        SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, noise={"epistemic": 1.0})
+
+
+def test_pooling_gives_every_member_the_law_one_member_found():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-2, 2, (3, 100, 1))
+    t = np.sin(1.5 * x[..., 0]) + 0.01 * rng.standard_normal((3, 100))
+    line = Expression((("mul",), ("const", 0.8), ("var", 0)), 1)
+    law = Expression((("mul",), ("const", 1.1), ("sin",), ("mul",), ("const", 1.4), ("var", 0)), 1)
+    # Member 0's search found the law and chose it; the others' searches found a line only.
+    fits = [OutputFit(law, [FrontEntry(line, 3), FrontEntry(law, 6)], math.nan)] + [
+        OutputFit(line, [FrontEntry(line, 3)], math.nan) for _ in range(2)]
+    own = [(x[m], t[m]) for m in range(3)]
+    held_out = [(x[(m + 1) % 3], t[(m + 1) % 3]) for m in range(3)]
+    taken = pool_output(fits, own, held_out, [None] * 3, FitSettings(regressor=None), seed=0)
+    assert taken == 2
+    for fit in fits[1:]:
+        assert fit.expression.nodes[2] == ("sin",)
+        np.testing.assert_allclose(fit.expression.constants, [1.0, 1.5], atol=0.01)  # refitted on its own rows
+        assert fit.inside == fit.error < 1e-3 and math.isnan(fit.beyond)
+        assert fit.front[-1].expression == fit.expression  # shown with its refitted constants
