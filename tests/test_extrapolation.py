@@ -11,9 +11,11 @@ from conftest import TINY_OPERON
 from mbrl_symbolic import ConfigError, SymbolicEnsemble
 from mbrl_symbolic.evaluation import DataSupport
 from mbrl_symbolic.expression import Expression
-from mbrl_symbolic.fitting import FitSettings, OutputFit
+from mbrl_symbolic.fitting import FitSettings, OutputFit, canonical_rows, fit_round, refit_constants
+from mbrl_symbolic.fitting.output import _values
 from mbrl_symbolic.fitting.pooling import pool_output
 from mbrl_symbolic.fitting.round import shell_split
+from mbrl_symbolic.parsing import parse
 from mbrl_symbolic.front import FrontEntry
 
 SINDY_LINEAR = {"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 1, "n_frequencies": 0}
@@ -136,9 +138,26 @@ def test_pooling_gives_every_member_the_law_one_member_found():
     own = [(x[m], t[m]) for m in range(3)]
     held_out = [(x[(m + 1) % 3], t[(m + 1) % 3]) for m in range(3)]
     taken = pool_output(fits, own, held_out, [None] * 3, FitSettings(regressor=None), seed=0)
-    assert taken == 2
-    for fit in fits[1:]:
-        assert fit.expression.nodes[2] == ("sin",)
-        np.testing.assert_allclose(fit.expression.constants, [1.0, 1.5], atol=0.01)  # refitted on its own rows
-        assert fit.inside == fit.error < 1e-3 and math.isnan(fit.beyond)
-        assert fit.front[-1].expression == fit.expression  # shown with its refitted constants
+    assert taken == [1, 2]  # the round then refits their constants on their own rows
+    for m, fit in enumerate(fits[1:], start=1):
+        assert fit.expression == law and fit.front[-1].expression == law
+        expected = np.mean((1.1 * np.sin(1.4 * held_out[m][0][:, 0]) - held_out[m][1]) ** 2)
+        np.testing.assert_allclose([fit.error, fit.inside], expected)
+        assert math.isnan(fit.beyond)
+
+
+def test_a_round_refits_every_chosen_law_on_all_the_members_rows_after_pooling():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-2, 2, (300, 2))
+    y = (np.sin(1.5 * x[:, 0]) + 0.3 * x[:, 1] + 0.05 * rng.standard_normal(300))[:, None]
+    index = rng.integers(0, 300, (3, 300))
+    data = [canonical_rows(x[i], y[i]) for i in index]
+    seeds = ((parse("sin(1.4*x) + 0.2*u", ["x", "u"]),),)
+    result = fit_round(data, FitSettings(regressor=SINDY_LINEAR, holdout="shell", shell_inputs=1, pool=True,
+                                         seeds=seeds), seed=0, round_index=0)
+    for m, (x_m, y_m) in enumerate(data):
+        law = result.members[m][0]
+        assert any(node == ("sin",) for node in law.nodes)
+        # Its constants are the least-squares ones on all the member's rows, the shell's included.
+        np.testing.assert_allclose(refit_constants(law, x_m, y_m[:, 0]).constants, law.constants, rtol=1e-6)
+        assert 0 < result.beyond[m][0] < 0.01  # the law's error on the shell before that refit

@@ -155,15 +155,13 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
     ``settings.selection`` on the sizes a reader sees, passing over candidates with poles.
 
     With rows ``beyond`` the ones of ``x`` (the shell of :func:`~mbrl_symbolic.fitting.round.shell_split`),
-    those take the held-out rows' part in the search, the reuse and the choice, and the chosen
-    law's constants are then refitted on ``x`` and ``beyond`` together."""
+    those take the held-out rows' part in the search, the reuse and the choice; the round refits
+    the chosen law's constants on all the member's rows once every member has chosen
+    (:func:`~mbrl_symbolic.fitting.round.fit_round`), so that no candidate has seen the shell when
+    the members choose."""
     if beyond is not None:
         fit = fit_mean(x, t, settings, random_state, max_time, beyond, previous, output)
         fit.inside, fit.beyond = mse(fit.expression, held_out), fit.error
-        known = settings.known[output] if output < len(settings.known) else None
-        if known is None or settings.refit_known:
-            refitted = refit_constants(fit.expression, np.concatenate([x, beyond[0]]), np.concatenate([t, beyond[1]]))
-            fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
         return fit
     begin = time.perf_counter()
     known = settings.known[output] if output < len(settings.known) else None

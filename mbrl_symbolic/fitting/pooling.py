@@ -7,7 +7,6 @@ every member choose it; each member's expression is still chosen on its own held
 constants refitted on its own rows, so the ensemble keeps its bootstrap spread in the constants.
 """
 import math
-from dataclasses import replace
 from typing import List, Optional, Sequence
 
 import numpy as np
@@ -15,7 +14,7 @@ import numpy as np
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.front import FrontEntry, select_from_front
 
-from .output import FitSettings, OutputFit, Rows, _values, has_pole, mse, refit_constants
+from .output import FitSettings, OutputFit, Rows, _values, has_pole, mse
 
 
 def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequence[Rows],
@@ -24,16 +23,16 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
 
     Args:
         fits: per member, its fit of this output (changed in place where another member's
-            candidate wins: expression, errors, and that candidate appended to its front).
-        own: per member, all its rows ``(x (N, D), t (N,))``, which the chosen candidate's
-            constants are refitted on.
+            candidate wins: expression, errors, and that candidate appended to its front; its
+            constants are still the other member's, for the round to refit).
+        own: per member, all its rows ``(x (N, D), t (N,))``, for the pole check's box.
         held_out: per member, the rows it chooses on (its shell, or its out-of-bag rows).
         inside: per member, its out-of-bag rows inside the shell (None: ``held_out`` are those).
         settings: the round's settings (``selection``, ``pole_margin``).
         seed: seeds the pole check.
 
     Returns:
-        how many members took another member's candidate.
+        the members that took another member's candidate.
     """
     pool: List[FrontEntry] = []
     seen = set()
@@ -42,7 +41,7 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
             if _key(entry.expression) not in seen:
                 seen.add(_key(entry.expression))
                 pool.append(entry)
-    changed, scored = 0, {}  # members that choose on the same rows (the shell) score the pool once
+    changed, scored = [], {}  # members that choose on the same rows (the shell) score the pool once
     for m, fit in enumerate(fits):
         x_val, t_val = held_out[m]
         if len(t_val) < 3 or fit.reused:
@@ -60,15 +59,13 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
         chosen = candidates[select_from_front(candidates, settings.selection)]
         if _key(chosen.expression) in {_key(e.expression) for e in fit.front}:
             continue  # its own candidate: the member's own choice on the same rows stands
-        changed += 1
-        fit.expression = refit_constants(chosen.expression, *own[m])
-        fit.front = sorted(fit.front + [replace(chosen, expression=fit.expression)], key=lambda e: (e.size, e.error))
-        if inside[m] is None:  # out-of-bag rows: not the member's own, so still held out after the refit
-            fit.error = fit.inside = mse(fit.expression, held_out[m])
-            fit.beyond = math.nan
-        else:  # the shell is among its own rows: its errors are the candidate's, before the refit
-            fit.error = fit.beyond = chosen.error
-            fit.inside = mse(chosen.expression, inside[m])
+        changed.append(m)
+        fit.expression = chosen.expression
+        fit.front = sorted(fit.front + [chosen], key=lambda e: (e.size, e.error))
+        if inside[m] is None:
+            fit.error, fit.inside, fit.beyond = chosen.error, chosen.error, math.nan
+        else:
+            fit.error, fit.beyond, fit.inside = chosen.error, chosen.error, mse(chosen.expression, inside[m])
     return changed
 
 

@@ -25,7 +25,7 @@ from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.front import FrontEntry
 
 from . import multistep
-from .output import FitSettings, OutputFit, Rows, fit_output, mse, whole_seconds
+from .output import FitSettings, OutputFit, Rows, fit_output, mse, refit_constants, whole_seconds, with_refit
 from .pooling import pool_output
 
 Previous = Tuple[List[List[Expression]], List[List[float]]]
@@ -206,6 +206,11 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         else:
             results = backend.map([job(m, o) for m, o in jobs], done=lambda i: bar.update())
     fits: List[List[OutputFit]] = [results[m * n_outputs:(m + 1) * n_outputs] for m in range(n_members)]
+    fixed = [o < len(settings.known) and settings.known[o] is not None and not settings.refit_known
+             for o in range(n_outputs)]
+    # Laws whose constants the member's own rows have not all fitted yet: every law searched
+    # without the shell, and every law taken from another member.
+    refit = {(m, o) for m in range(n_members) for o in range(n_outputs) if shell is not None and not fixed[o]}
     if settings.pool:
         taken = 0
         for o in range(n_outputs):
@@ -216,9 +221,15 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                 choose, within = [(x, y[:, o]) for x, y in inside], [None] * n_members
             else:
                 choose, within = [(shell[0], shell[1][:, o])] * n_members, [(x, y[:, o]) for x, y in inside]
-            taken += pool_output([row[o] for row in fits], own, choose, within, settings,
-                                 fit_seed(seed, n_members, o, round_index))
+            members = pool_output([row[o] for row in fits], own, choose, within, settings,
+                                  fit_seed(seed, n_members, o, round_index))
+            refit.update((m, o) for m in members)
+            taken += len(members)
         log.info("pooled candidates: %d of %d fits chose another member's candidate", taken, n_fits)
+    for m, o in sorted(refit):
+        fit, (x, y) = fits[m][o], finite_data[m]
+        refitted = refit_constants(fit.expression, x, y[:, o])
+        fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
     all_y = np.concatenate([y for _, y in finite_data])
     if settings.multistep_horizon > 1:
         start_tuning, n_windows, kept = time.perf_counter(), 0, 0
