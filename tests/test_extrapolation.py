@@ -12,7 +12,6 @@ from mbrl_symbolic import ConfigError, SymbolicEnsemble
 from mbrl_symbolic.evaluation import DataSupport
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings, OutputFit, canonical_rows, fit_round, refit_constants
-from mbrl_symbolic.fitting.output import _values
 from mbrl_symbolic.fitting.pooling import pool_output
 from mbrl_symbolic.fitting.round import shell_split
 from mbrl_symbolic.parsing import parse
