@@ -206,15 +206,15 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         else:
             results = backend.map([job(m, o) for m, o in jobs], done=lambda i: bar.update())
     fits: List[List[OutputFit]] = [results[m * n_outputs:(m + 1) * n_outputs] for m in range(n_members)]
-    fixed = [o < len(settings.known) and settings.known[o] is not None and not settings.refit_known
-             for o in range(n_outputs)]
+    known = [o < len(settings.known) and settings.known[o] is not None for o in range(n_outputs)]
+    fixed = [k and not settings.refit_known for k in known]  # used as the user wrote them
     # Laws whose constants the member's own rows have not all fitted yet: every law searched
     # without the shell, and every law taken from another member.
     refit = {(m, o) for m in range(n_members) for o in range(n_outputs) if shell is not None and not fixed[o]}
     if settings.pool:
         taken = 0
         for o in range(n_outputs):
-            if o < len(settings.known) and settings.known[o] is not None:
+            if known[o]:
                 continue
             own = [(x, y[:, o]) for x, y in finite_data]
             if shell is None:
@@ -233,8 +233,6 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
     all_y = np.concatenate([y for _, y in finite_data])
     if settings.multistep_horizon > 1:
         start_tuning, n_windows, kept = time.perf_counter(), 0, 0
-        frozen = [o < len(settings.known) and settings.known[o] is not None and not settings.refit_known
-                  for o in range(len(settings.delta))]
         for m, row in enumerate(fits):
             # Each member is tuned on windows of its own rows and checked on its out-of-bag rows: a
             # handful of windows can pull constants that serve them and nothing else.
@@ -244,7 +242,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                                         settings.multistep_windows, fit_seed(seed, m, n_outputs, round_index))
             n_windows += len(windows[0])
             tuned = multistep.fine_tune([f.expression for f in row], windows, settings.delta,
-                                        settings.multistep_iterations, frozen)
+                                        settings.multistep_iterations, fixed[:len(settings.delta)])
             x_val, y_val = held_out[m]
 
             def worse(o: int, fit: OutputFit, expr: Expression) -> bool:
