@@ -85,10 +85,18 @@ class BudgetConfig:
     search_rows: Optional[int] = _doc(
         "Each search sees at most this many of a member's rows; the chosen law's constants are then fitted "
         "on all of them, so a round's cost stops growing with the data. null: all rows.", 1000)
+    max_searches: Optional[int] = _doc(
+        "The most searches one round runs. Where one per member and output would be more, the members share "
+        "them: each output gets max(1, max_searches // outputs) searches on all members' rows together (less the "
+        "held-out shell), and every member chooses among their candidates on the shell and refits the law's "
+        "constants on its own rows, so a round's cost stops growing with the ensemble (needs "
+        "selection.holdout=shell and selection.pool=true). The default keeps a round of the default regressor "
+        "near a minute on 2 cores. null: one search per member and output.", 18)
 
     def __post_init__(self):
         _check("budget.fit_time_limit", self.fit_time_limit, strict=True)
         _check("budget.search_rows", self.search_rows, low=2, integer=True)
+        _check("budget.max_searches", self.max_searches, low=1, integer=True)
 
 
 @dataclass

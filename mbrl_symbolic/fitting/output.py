@@ -41,6 +41,10 @@ class FitSettings:
             defines the shell; None: all inputs.
         pool: each member then chooses among every member's candidates for the output
             (:mod:`mbrl_symbolic.fitting.pooling`).
+        shared_searches: with the shell held out, run this many searches per output on all
+            members' rows together (less the shell) instead of one per member on its own, every
+            member choosing among their candidates and refitting on its own rows; None: one
+            search per member.
         pole_margin: candidates with a pole in the data's box widened by this fraction of its
             width on each side are passed over (:func:`has_pole`); None keeps them.
         search_rows: the search sees at most this many of the member's rows (and of its held-out
@@ -73,6 +77,7 @@ class FitSettings:
     shell_fraction: float = 0.2
     shell_inputs: Optional[int] = None
     pool: bool = False
+    shared_searches: Optional[int] = None
     pole_margin: Optional[float] = None
     search_rows: Optional[int] = None
     reuse_tolerance: Optional[float] = None
@@ -93,7 +98,7 @@ class OutputFit:
     (raw inputs, held-out errors in the target's units), its own held-out mean squared error (NaN
     without held-out rows), whether the time limit stopped the search, whether the previous
     round's expression was kept, the fit's wall-clock seconds, the log-variance expression of
-    its noise model (None for a deterministic model), and the chosen law's mean squared errors,
+    its noise model (None for a deterministic model; the round fits it, :func:`fit_noise_model`), and the chosen law's mean squared errors,
     before any refit on the held-out rows, on unseen rows among the fitted ones (``inside``) and
     on the rows beyond them (``beyond``, NaN unless the shell was held out)."""
 
@@ -119,27 +124,34 @@ def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state
                max_time: Optional[int] = None, held_out: Optional[Rows] = None,
                previous: Optional[Tuple[Expression, float]] = None, output: int = 0,
                beyond: Optional[Rows] = None) -> OutputFit:
-    """:func:`fit_mean`, then, for a probabilistic model, the noise model of its residuals on the
-    held-out rows inside (the training rows when there are fewer than 2)."""
-    begin = time.perf_counter()
+    """:func:`fit_mean`, with ``inside`` filled in where no rows lie ``beyond`` the fit (its
+    held-out rows are then the ones inside)."""
     fit = fit_mean(x, t, settings, random_state, max_time, held_out, previous, output, beyond)
     if beyond is None:
         fit.inside = fit.error
-    if settings.noise_model is not None:
-        rows = held_out if held_out is not None and len(held_out[1]) >= 2 else (x, t)
-        residuals = rows[1] - _values(fit.expression, rows[0])
-        finite = np.isfinite(residuals)  # the guard replaces non-finite predictions; they say nothing of noise
-        if not finite.any():
-            rows, residuals, finite = (x, t), t - _values(fit.expression, x), np.isfinite(t - _values(fit.expression, x))
-        noise_settings = FitSettings(settings.noise_regressor or settings.regressor, settings.selection)
-        left = None if max_time is None else whole_seconds(max_time - (time.perf_counter() - begin))
-
-        def search(xa: np.ndarray, za: np.ndarray, val: Rows) -> Expression:
-            return fit_mean(xa, za, noise_settings, random_state, left, val).expression
-
-        floor = 1e-12 * max(float(np.var(t)), 1e-300)
-        fit.logvar = fit_noise(settings.noise_model, rows[0][finite], residuals[finite], search, _values, floor)
     return fit
+
+
+def fit_noise_model(expr: Expression, rows: Rows, own: Rows, settings: FitSettings, random_state: int,
+                    max_time: Optional[int] = None) -> Expression:
+    """The log-variance expression of ``expr``'s residuals (:func:`~mbrl_symbolic.fitting.noise_model.fit_noise`
+    with ``settings.noise_model``) on the held-out ``rows`` ``(x (M, D), t (M,))``, or on the
+    member's ``own`` training rows when fewer than 2 are held out or none has a finite residual."""
+    if len(rows[1]) < 2:
+        rows = own
+    residuals = rows[1] - _values(expr, rows[0])
+    finite = np.isfinite(residuals)  # the guard replaces non-finite predictions; they say nothing of noise
+    if not finite.any():
+        rows = own
+        residuals = rows[1] - _values(expr, rows[0])
+        finite = np.isfinite(residuals)
+    noise_settings = FitSettings(settings.noise_regressor or settings.regressor, settings.selection)
+
+    def search(xa: np.ndarray, za: np.ndarray, val: Rows) -> Expression:
+        return fit_mean(xa, za, noise_settings, random_state, max_time, val).expression
+
+    floor = 1e-12 * max(float(np.var(own[1])), 1e-300)
+    return fit_noise(settings.noise_model, rows[0][finite], residuals[finite], search, _values, floor)
 
 
 def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,

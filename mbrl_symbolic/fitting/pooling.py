@@ -5,6 +5,8 @@ The members' searches differ in seed and bootstrap rows, and a hard law is often
 of them only (the toy MDP's reward: the best elite has it, most members a local fit). Pooling lets
 every member choose it; each member's expression is still chosen on its own held-out rows and its
 constants refitted on its own rows, so the ensemble keeps its bootstrap spread in the constants.
+With shared searches (``FitSettings.shared_searches``) the members have no candidates of their own
+and choose among the shared searches' ones in the same way.
 """
 import math
 from typing import List, Optional, Sequence
@@ -18,7 +20,8 @@ from .output import FitSettings, OutputFit, Rows, _values, has_pole, mse
 
 
 def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequence[Rows],
-                inside: Sequence[Optional[Rows]], settings: FitSettings, seed: int) -> int:
+                inside: Sequence[Optional[Rows]], settings: FitSettings, seed: int,
+                searched: Sequence[OutputFit] = ()) -> List[int]:
     """Rechooses one output's expression of every member among all members' candidates.
 
     Args:
@@ -30,13 +33,16 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
         inside: per member, its out-of-bag rows inside the shell (None: ``held_out`` are those).
         settings: the round's settings (``selection``, ``pole_margin``).
         seed: seeds the pole check.
+        searched: fits of searches no member owns (shared searches), whose candidates join the
+            pool; a member with an empty front takes its choice among them and shows them all,
+            scored on its held-out rows, as its front.
 
     Returns:
         the members that took another member's candidate.
     """
     pool: List[FrontEntry] = []
     seen = set()
-    for fit in fits:
+    for fit in [*fits, *searched]:
         for entry in fit.front:
             if _key(entry.expression) not in seen:
                 seen.add(_key(entry.expression))
@@ -50,6 +56,7 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
             scored[id(x_val)] = [FrontEntry.scored(e.expression, e.size, (_values(e.expression, x_val) - t_val) ** 2)
                                  for e in pool]
         candidates = scored[id(x_val)]
+        shown = sorted(candidates, key=lambda c: (c.size, c.error))
         if settings.pole_margin is not None:
             rows = np.concatenate([own[m][0], x_val])
             low, high = rows.min(axis=0), rows.max(axis=0)
@@ -57,11 +64,11 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
             candidates = [c for c in candidates if not has_pole(c.expression, box, seed)] or candidates
         candidates.sort(key=lambda c: (c.size, c.error))
         chosen = candidates[select_from_front(candidates, settings.selection)]
-        if _key(chosen.expression) in {_key(e.expression) for e in fit.front}:
+        if fit.front and _key(chosen.expression) in {_key(e.expression) for e in fit.front}:
             continue  # its own candidate: the member's own choice on the same rows stands
         changed.append(m)
         fit.expression = chosen.expression
-        fit.front = sorted(fit.front + [chosen], key=lambda e: (e.size, e.error))
+        fit.front = sorted(fit.front + [chosen], key=lambda e: (e.size, e.error)) if fit.front else shown
         if inside[m] is None:
             fit.error, fit.inside, fit.beyond = chosen.error, chosen.error, math.nan
         else:

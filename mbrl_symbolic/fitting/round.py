@@ -4,17 +4,20 @@ A round runs one fit per (member, output) (:func:`~mbrl_symbolic.fitting.output.
 held-out rows for early stopping, model selection and the reuse of the previous round's laws: the
 shell of the data (:func:`shell_split`), which no member's search sees, or the member's out-of-bag
 rows (rows other members drew and this one did not); then, with ``pool``, each member chooses
-among all members' candidates (:mod:`.pooling`). The fits run on a
-backend (:mod:`mbrl_symbolic.backends`) and are seeded from ``(seed, member, output,
-round_index)``; rows with NaN or inf are dropped and counted; an optional time limit bounds the
-whole round; a progress bar shows it on a terminal.
+among all members' candidates (:mod:`.pooling`). With ``shared_searches`` a few searches per
+output on all members' rows replace the members' own, and every member chooses among their
+candidates the same way. A probabilistic model's noise models are fitted last, on the residuals
+of the final laws. The fits run on a backend (:mod:`mbrl_symbolic.backends`) and are seeded from
+``(seed, member, output, round_index)``; rows with NaN or inf are dropped and counted; an optional
+time limit bounds the whole round; a progress bar shows it on a terminal.
 """
+import functools
 import logging
 import math
 import sys
 import time
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
+from typing import Any, Callable, List, Optional, Sequence, Tuple
 
 import numpy as np
 import tqdm
@@ -25,7 +28,8 @@ from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.front import FrontEntry
 
 from . import multistep
-from .output import FitSettings, OutputFit, Rows, fit_output, mse, refit_constants, whole_seconds, with_refit
+from .output import (FitSettings, OutputFit, Rows, fit_noise_model, fit_output, mse, refit_constants, reuse,
+                     whole_seconds, with_refit)
 from .pooling import pool_output
 
 Previous = Tuple[List[List[Expression]], List[List[float]]]
@@ -129,6 +133,40 @@ def fit_seed(seed: int, member: int, output: int, round_index: int) -> int:
     return int(np.random.SeedSequence([seed, member, output, round_index]).generate_state(1)[0])
 
 
+def keep(previous: Tuple[Expression, float], rows: Rows, inside: Rows, beyond: Rows, tolerance: float
+         ) -> Optional[OutputFit]:
+    """The previous round's law where :func:`~mbrl_symbolic.fitting.output.reuse` keeps it on the
+    shell ``beyond`` the member's ``rows``, with its errors inside and beyond; else None."""
+    fit = reuse(previous[0], previous[1], rows[0], rows[1], beyond, tolerance)
+    if fit is not None:
+        fit.inside, fit.beyond = mse(fit.expression, inside), fit.error
+    return fit
+
+
+def run_jobs(specs: Sequence[Tuple[str, Callable[[Optional[int]], tuple]]], function: Callable[..., Any],
+             backend: Backend, seconds: Optional[float], deadline: Optional[float], desc: str,
+             progress: Optional[bool]) -> List[Any]:
+    """``function(*arguments(max_time))`` for each ``(name, arguments)`` of ``specs``, on
+    ``backend``, in order. A sequential backend gives each job what is left until ``deadline``
+    shared among the jobs left; a parallel one gives each a fixed share of ``seconds``
+    (``n_jobs`` at a time); None: no time limit."""
+    def job(i: int, max_time: Optional[int]) -> FitJob:
+        return FitJob(specs[i][0], function, specs[i][1](max_time))
+
+    with tqdm.tqdm(total=len(specs), desc=desc, unit="fit", leave=False,
+                   disable=(not sys.stderr.isatty()) if progress is None else not progress) as bar:
+        if backend.sequential:  # built one at a time, so each sees the time left
+            results = []
+            for i, (name, _) in enumerate(specs):
+                bar.set_postfix_str(name)
+                max_time = None if deadline is None else whole_seconds((deadline - time.perf_counter()) / (len(specs) - i))
+                results.extend(backend.map([job(i, max_time)]))
+                bar.update()
+            return results
+        share = None if seconds is None else whole_seconds(min(seconds, seconds * backend.n_jobs / max(1, len(specs))))
+        return backend.map([job(i, share) for i in range(len(specs))], done=lambda i: bar.update())
+
+
 def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_index: int,
               time_limit: Optional[float] = None, previous: Optional[Previous] = None,
               backend: Optional[Backend] = None, names: Optional[Sequence[str]] = None,
@@ -181,37 +219,70 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
     elif settings.holdout == "shell":
         log.info("too few distinct rows for a shell of %g of them: the search holds out out-of-bag rows",
                  settings.shell_fraction)
-    n_fits = n_members * n_outputs
-    share = None if time_limit is None else whole_seconds(min(time_limit, time_limit * backend.n_jobs / n_fits))
-
-    def job(m: int, o: int) -> FitJob:
-        (x, y), (x_val, y_val) = search_data[m], inside[m]
-        max_time = share
-        if time_limit is not None and backend.sequential:
-            max_time = whole_seconds((start + time_limit - time.perf_counter()) / (n_fits - m * n_outputs - o))
-        before = None if previous is None else (previous[0][m][o], previous[1][m][o])
-        return FitJob(f"member {m} {names[o]}", fit_output,
-                      (x, y[:, o], settings, fit_seed(seed, m, o, round_index), max_time, (x_val, y_val[:, o]), before,
-                       o, None if shell is None else (shell[0], shell[1][:, o])))
-
-    jobs = [(m, o) for m in range(n_members) for o in range(n_outputs)]
-    with tqdm.tqdm(total=n_fits, desc=f"symbolic fit {round_index + 1}", unit="fit", leave=False,
-                   disable=(not sys.stderr.isatty()) if progress is None else not progress) as bar:
-        if backend.sequential:  # built one at a time, so each sees the time left
-            results = []
-            for m, o in jobs:
-                bar.set_postfix_str(f"member {m} {names[o]}")
-                results.extend(backend.map([job(m, o)]))
-                bar.update()
-        else:
-            results = backend.map([job(m, o) for m, o in jobs], done=lambda i: bar.update())
-    fits: List[List[OutputFit]] = [results[m * n_outputs:(m + 1) * n_outputs] for m in range(n_members)]
     known = [o < len(settings.known) and settings.known[o] is not None for o in range(n_outputs)]
     fixed = [k and not settings.refit_known for k in known]  # used as the user wrote them
+    shared = settings.shared_searches if shell is not None else None
+    if shared is not None:  # every distinct row of the members' samples, once
+        union = np.unique(np.concatenate([np.concatenate(rows, axis=1) for rows in search_data]), axis=0)
+        shared_rows = union[:, :search_data[0][0].shape[1]], union[:, search_data[0][0].shape[1]:]
+    if settings.shared_searches is not None and shell is None:
+        log.info("no held-out shell: each member searches its own rows instead of %d shared searches per output",
+                 settings.shared_searches)
+    n_fits = n_members * n_outputs
+    fits: List[List[Optional[OutputFit]]] = [[None] * n_outputs for _ in range(n_members)]
+
+    def before(m: int, o: int) -> Optional[Tuple[Expression, float]]:
+        return None if previous is None else (previous[0][m][o], previous[1][m][o])
+
+    def member_search(t: Optional[int], m: int, o: int) -> tuple:
+        (x, y), (x_val, y_val) = search_data[m], inside[m]
+        beyond = None if shell is None else (shell[0], shell[1][:, o])
+        return x, y[:, o], settings, fit_seed(seed, m, o, round_index), t, (x_val, y_val[:, o]), before(m, o), o, beyond
+
+    def shared_search(t: Optional[int], k: int, o: int) -> tuple:
+        return (shared_rows[0], shared_rows[1][:, o], settings, fit_seed(seed, n_members + 1 + k, o, round_index), t,
+                None, None, o, (shell[0], shell[1][:, o]))
+
+    def settled(m: int, o: int) -> Optional[OutputFit]:
+        """With shared searches: a member's fit that needs no search (a known output, a kept law)."""
+        (x, y), within, beyond = search_data[m], (inside[m][0], inside[m][1][:, o]), (shell[0], shell[1][:, o])
+        if known[o]:
+            return fit_output(x, y[:, o], settings, fit_seed(seed, m, o, round_index), None, within, None, o, beyond)
+        if before(m, o) is None or settings.reuse_tolerance is None:
+            return None
+        return keep(before(m, o), (x, y[:, o]), within, beyond, settings.reuse_tolerance)
+
+    # The round's searches as (name, arguments once max_time is known); targets[i] is (member,
+    # output) for a member's search and (-1, output) for a shared one.
+    specs: List[Tuple[str, Callable[[Optional[int]], tuple]]] = []
+    targets: List[Tuple[int, int]] = []
+    for o in range(n_outputs):
+        if shared is None:
+            for m in range(n_members):
+                specs.append((f"member {m} {names[o]}", functools.partial(member_search, m=m, o=o)))
+                targets.append((m, o))
+            continue
+        for m in range(n_members):
+            fits[m][o] = settled(m, o)
+        if any(fit is None for fit in (row[o] for row in fits)):
+            for k in range(shared):
+                specs.append((f"shared search {k} {names[o]}", functools.partial(shared_search, k=k, o=o)))
+                targets.append((-1, o))
+            for m, row in enumerate(fits):  # to be chosen among the shared searches' candidates
+                if row[o] is None:
+                    row[o] = OutputFit(Expression.constant(0.0, search_data[m][0].shape[1]), [], math.nan)
+    deadline = None if time_limit is None else start + time_limit
+    results = run_jobs(specs, fit_output, backend, time_limit, deadline, f"symbolic fit {round_index + 1}", progress)
+    searched: List[List[OutputFit]] = [[] for _ in range(n_outputs)]
+    for (m, o), fit in zip(targets, results):
+        if m >= 0:
+            fits[m][o] = fit
+        else:
+            searched[o].append(fit)
     # Laws whose constants the member's own rows have not all fitted yet: every law searched
-    # without the shell, and every law taken from another member.
+    # without the shell, and every law taken from another member or from a shared search.
     refit = {(m, o) for m in range(n_members) for o in range(n_outputs) if shell is not None and not fixed[o]}
-    if settings.pool:
+    if settings.pool or shared is not None:
         taken = 0
         for o in range(n_outputs):
             if known[o]:
@@ -222,10 +293,16 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
             else:
                 choose, within = [(shell[0], shell[1][:, o])] * n_members, [(x, y[:, o]) for x, y in inside]
             members = pool_output([row[o] for row in fits], own, choose, within, settings,
-                                  fit_seed(seed, n_members, o, round_index))
+                                  fit_seed(seed, n_members, o, round_index), searched[o])
             refit.update((m, o) for m in members)
             taken += len(members)
-        log.info("pooled candidates: %d of %d fits chose another member's candidate", taken, n_fits)
+            for m in members if searched[o] else ():  # the shared searches' time, spread over their members
+                fits[m][o].seconds = sum(f.seconds for f in searched[o]) / len(members)
+        if shared is None:
+            log.info("pooled candidates: %d of %d fits chose another member's candidate", taken, n_fits)
+        else:
+            log.info("shared searches: %d per output on %d rows; %d of %d member fits chose among their candidates",
+                     shared, len(shared_rows[1]), taken, n_fits)
     for m, o in sorted(refit):
         fit, (x, y) = fits[m][o], finite_data[m]
         refitted = refit_constants(fit.expression, x, y[:, o])
@@ -257,13 +334,24 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                     fit.expression = expr
         log.info("multi-step constants: %d windows of %d steps, kept for %d of %d members, %.1f s", n_windows,
                  settings.multistep_horizon, kept, n_members, time.perf_counter() - start_tuning)
+    if settings.noise_model is not None:
+        # On the final expressions' residuals, so every law's noise is its own (after pooling,
+        # refits and multi-step tuning), on rows that fitted none of its constants.
+        noise_specs = [(f"member {m} {names[o]} noise", lambda t, m=m, o=o: (
+            fits[m][o].expression, (inside[m][0], inside[m][1][:, o]), (finite_data[m][0], finite_data[m][1][:, o]),
+            settings, fit_seed(seed, m, o, round_index), t)) for m in range(n_members) for o in range(n_outputs)]
+        left = None if deadline is None else deadline - time.perf_counter()
+        logvars = run_jobs(noise_specs, fit_noise_model, backend, left, deadline, f"noise models {round_index + 1}",
+                           progress)
+        for (m, o), logvar in zip([(m, o) for m in range(n_members) for o in range(n_outputs)], logvars):
+            fits[m][o].logvar = logvar
     wall = time.perf_counter() - start
-    time_bound = sum(f.time_bound for row in fits for f in row)
+    time_bound = sum(f.time_bound for f in results)
     if dropped:
         log.warning("dropped %d training rows with NaN or inf (all members together)", dropped)
     if time_bound:
-        log.warning("%d of %d fits stopped at their share of the %g s round time limit; their results depend on "
-                    "this machine's speed", time_bound, n_fits, time_limit)
+        log.warning("%d of %d searches stopped at their share of the %g s round time limit; their results depend "
+                    "on this machine's speed", time_bound, len(results), time_limit)
     sizes = [int(np.median([size(fits[m][o].expression) for m in range(n_members)])) for o in range(n_outputs)]
     kept = [sum(fits[m][o].reused for m in range(n_members)) for o in range(n_outputs)]
     log.info("symbolic fit %d: %d members x %d outputs on %s rows (%s out of bag%s) in %.1f s; nodes per output "

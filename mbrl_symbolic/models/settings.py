@@ -113,9 +113,11 @@ def checked_regressor(regressor: RegressorCfg, deprecated: Mapping[str, Any], fi
     return cfg, fit_time_limit
 
 
-def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size: int, g: groups.Groups) -> FitSettings:
-    """The :class:`~mbrl_symbolic.fitting.FitSettings` of a :class:`SymbolicEnsemble`'s groups;
-    raises :class:`~mbrl_symbolic.checks.ConfigError` naming a key that cannot work."""
+def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size: int, g: groups.Groups,
+                 members: int, outputs: int) -> FitSettings:
+    """The :class:`~mbrl_symbolic.fitting.FitSettings` of a :class:`SymbolicEnsemble`'s groups for
+    ``members`` members of ``outputs`` outputs; raises :class:`~mbrl_symbolic.checks.ConfigError`
+    naming a key that cannot work."""
     if g.multistep.horizon > 1 and variables.inputs[:len(variables.observations)] != variables.observations:
         raise ConfigError("dynamics_model.multistep.horizon > 1 rolls the observation forward, but with an "
                           "obs_process_fn the model's inputs are processed features: use multistep.horizon=1.")
@@ -126,13 +128,32 @@ def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size:
     observed = variables.inputs[:len(variables.observations)] == variables.observations
     return FitSettings(
         regressor, g.selection.rule.value, g.selection.holdout.value, g.selection.shell_fraction,
-        len(variables.observations) if observed else None, g.selection.pool, g.selection.pole_margin,
+        len(variables.observations) if observed else None, g.selection.pool,
+        shared_searches(g, members, outputs), g.selection.pole_margin,
         g.budget.search_rows,
         g.reuse.tolerance,
         known=tuple(k[0] if k else None for k in known), refit_known=g.priors.known_mode == groups.KnownMode.refit,
         seeds=tuple(map(tuple, seeds)), multistep_horizon=g.multistep.horizon,
         multistep_iterations=g.multistep.iterations, delta=tuple(variables.delta), noise_model=noise,
         noise_regressor=None if noise is None else _smaller(regressor))
+
+
+def shared_searches(g: groups.Groups, members: int, outputs: int) -> Optional[int]:
+    """The searches per output that ``budget.max_searches`` gives each round, or None where the
+    members search their own rows (the cap does not bind, or the selection cannot share)."""
+    cap = g.budget.max_searches
+    if cap is None or members * outputs <= cap:
+        return None
+    if g.selection.holdout != groups.Holdout.shell or not g.selection.pool:
+        log.warning("dynamics_model.budget.max_searches=%d is not applied: %d members x %d outputs search their own "
+                    "rows, because shared searches choose on the held-out shell among pooled candidates "
+                    "(selection.holdout=shell, selection.pool=true); set budget.max_searches=null to silence this",
+                    cap, members, outputs)
+        return None
+    per_output = max(1, cap // outputs)
+    log.info("budget.max_searches=%d: %d shared searches per output instead of %d members x %d outputs", cap,
+             per_output, members, outputs)
+    return per_output
 
 
 def _smaller(regressor: omegaconf.DictConfig) -> omegaconf.DictConfig:

@@ -86,7 +86,7 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
                                          v.target_is_delta, v.no_delta_list, v.learned_rewards, v.env)
         self.obs_names, self.act_names = self.variables.observations, self.variables.actions
         self.groups = g
-        self.settings = fit_settings(self.regressor_cfg, self.variables, in_size, g)
+        self.settings = fit_settings(self.regressor_cfg, self.variables, in_size, g, ensemble_size, out_size)
         self.evaluator_cls = EVALUATORS[g.evaluator.name.value]
         self._backend: Optional[Backend] = None
         self.seed = int(seed)
