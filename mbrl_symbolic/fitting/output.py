@@ -45,6 +45,9 @@ class FitSettings:
             members' rows together (less the shell) instead of one per member on its own, every
             member choosing among their candidates and refitting on its own rows; None: one
             search per member.
+        operator_sets: per search, in turn (member ``m``'s, or shared search ``k``'s, is entry
+            ``m`` or ``k`` modulo their number), the regressor's ``allowed_symbols``; None in it:
+            the regressor's own. Empty: every search uses the regressor's own.
         pole_margin: candidates with a pole in the data's box widened by this fraction of its
             width on each side are passed over (:func:`has_pole`); None keeps them.
         search_rows: the search sees at most this many of the member's rows (and of its held-out
@@ -78,6 +81,7 @@ class FitSettings:
     shell_inputs: Optional[int] = None
     pool: bool = False
     shared_searches: Optional[int] = None
+    operator_sets: Tuple[Optional[str], ...] = ()
     pole_margin: Optional[float] = None
     search_rows: Optional[int] = None
     reuse_tolerance: Optional[float] = None
@@ -123,10 +127,10 @@ def whole_seconds(seconds: float) -> int:
 def fit_output(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,
                max_time: Optional[int] = None, held_out: Optional[Rows] = None,
                previous: Optional[Tuple[Expression, float]] = None, output: int = 0,
-               beyond: Optional[Rows] = None) -> OutputFit:
+               beyond: Optional[Rows] = None, symbols: Optional[str] = None) -> OutputFit:
     """:func:`fit_mean`, with ``inside`` filled in where no rows lie ``beyond`` the fit (its
     held-out rows are then the ones inside)."""
-    fit = fit_mean(x, t, settings, random_state, max_time, held_out, previous, output, beyond)
+    fit = fit_mean(x, t, settings, random_state, max_time, held_out, previous, output, beyond, symbols)
     if beyond is None:
         fit.inside = fit.error
     return fit
@@ -157,14 +161,15 @@ def fit_noise_model(expr: Expression, rows: Rows, own: Rows, settings: FitSettin
 def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,
              max_time: Optional[int] = None, held_out: Optional[Rows] = None,
              previous: Optional[Tuple[Expression, float]] = None, output: int = 0,
-             beyond: Optional[Rows] = None) -> OutputFit:
+             beyond: Optional[Rows] = None, symbols: Optional[str] = None) -> OutputFit:
     """Fits output ``output``'s target ``t`` (N,) over inputs ``x`` (N, D), both finite, with
     optional held-out rows ``(x_val (M, D), t_val (M,))``, unseen rows among ``x``'s: the user's
     known expression if there is one (constants refitted if ``settings.refit_known``), else the
     previous round's ``(expression, held-out error)`` if :func:`reuse` keeps it, else one search.
     When the regressor returns candidates (``front_``), each is put in raw inputs and compact
     canonical form, the user's seed expressions for this output join them, and one is chosen by
-    ``settings.selection`` on the sizes a reader sees, passing over candidates with poles.
+    ``settings.selection`` on the sizes a reader sees, passing over candidates with poles. A search
+    uses the regressor's ``allowed_symbols``, or ``symbols`` where given.
 
     With rows ``beyond`` the ones of ``x`` (the shell of :func:`~mbrl_symbolic.fitting.round.shell_split`),
     those take the held-out rows' part in the search, the reuse and the choice; the round refits
@@ -172,7 +177,7 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
     (:func:`~mbrl_symbolic.fitting.round.fit_round`), so that no candidate has seen the shell when
     the members choose."""
     if beyond is not None:
-        fit = fit_mean(x, t, settings, random_state, max_time, beyond, previous, output)
+        fit = fit_mean(x, t, settings, random_state, max_time, beyond, previous, output, symbols=symbols)
         fit.inside, fit.beyond = mse(fit.expression, held_out), fit.error
         return fit
     begin = time.perf_counter()
@@ -197,6 +202,8 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
     x_mean, x_std = x_s.mean(axis=0), x_s.std(axis=0)
     x_std = np.where(x_std > 1e-12, x_std, 1.0)
     overrides: Dict[str, Any] = {"random_state": random_state}
+    if symbols is not None:
+        overrides["allowed_symbols"] = symbols
     own_limit = settings.regressor.get("max_time")
     if max_time is not None and (own_limit is None or max_time < own_limit):
         overrides["max_time"] = max_time

@@ -237,11 +237,16 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
     def member_search(t: Optional[int], m: int, o: int) -> tuple:
         (x, y), (x_val, y_val) = search_data[m], inside[m]
         beyond = None if shell is None else (shell[0], shell[1][:, o])
-        return x, y[:, o], settings, fit_seed(seed, m, o, round_index), t, (x_val, y_val[:, o]), before(m, o), o, beyond
+        return (x, y[:, o], settings, fit_seed(seed, m, o, round_index), t, (x_val, y_val[:, o]), before(m, o), o,
+                beyond, symbols(m))
 
     def shared_search(t: Optional[int], k: int, o: int) -> tuple:
         return (shared_rows[0], shared_rows[1][:, o], settings, fit_seed(seed, n_members + 1 + k, o, round_index), t,
-                None, None, o, (shell[0], shell[1][:, o]))
+                None, None, o, (shell[0], shell[1][:, o]), symbols(k))
+
+    def symbols(search: int) -> Optional[str]:
+        sets = settings.operator_sets
+        return sets[search % len(sets)] if sets else None
 
     def settled(m: int, o: int) -> Optional[OutputFit]:
         """With shared searches: a member's fit that needs no search (a known output, a kept law)."""
@@ -359,6 +364,12 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
              n_outputs, "/".join(str(len(y)) for _, y in finite_data), "/".join(str(len(y)) for _, y in held_out),
              "" if shell is None else f", {len(shell[1])} in the held-out shell", wall, dict(zip(names, sizes)),
              n_members, dict(zip(names, kept)))
+    if settings.operator_sets:
+        base = {s.strip() for s in str(settings.regressor.get("allowed_symbols", "")).split(",")}
+        extra = {s.strip() for sets in settings.operator_sets if sets for s in sets.split(",")} - base
+        uses = [sum(any(n[0] in extra for n in fits[m][o].expression.nodes) for m in range(n_members))
+                for o in range(n_outputs)]
+        log.info("laws with %s (of %d members): %s", ",".join(sorted(extra)), n_members, dict(zip(names, uses)))
     variance = np.maximum(all_y.var(axis=0), 1e-300)
     within = [np.median([f[o].inside for f in fits]) / variance[o] for o in range(n_outputs)]
     if shell is None:

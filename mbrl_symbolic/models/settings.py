@@ -129,7 +129,7 @@ def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size:
     return FitSettings(
         regressor, g.selection.rule.value, g.selection.holdout.value, g.selection.shell_fraction,
         len(variables.observations) if observed else None, g.selection.pool,
-        shared_searches(g, members, outputs), g.selection.pole_margin,
+        shared_searches(g, members, outputs), operator_sets(regressor, g), g.selection.pole_margin,
         g.budget.search_rows,
         g.reuse.tolerance,
         known=tuple(k[0] if k else None for k in known), refit_known=g.priors.known_mode == groups.KnownMode.refit,
@@ -154,6 +154,29 @@ def shared_searches(g: groups.Groups, members: int, outputs: int) -> Optional[in
     log.info("budget.max_searches=%d: %d shared searches per output instead of %d members x %d outputs", cap,
              per_output, members, outputs)
     return per_output
+
+
+def operator_sets(regressor: omegaconf.DictConfig, g: groups.Groups) -> Tuple[Optional[str], ...]:
+    """The ``allowed_symbols`` the searches of an output take in turn: the regressor's own, then
+    with ``selection.alternative_symbols`` added; empty where there is nothing to alternate."""
+    extra = [s.strip() for s in (g.selection.alternative_symbols or "").split(",") if s.strip()]
+    if not extra:
+        return ()
+    if "allowed_symbols" not in regressor:
+        log.warning("dynamics_model.selection.alternative_symbols=%s is not applied: %s has no allowed_symbols; "
+                    "set selection.alternative_symbols=null to silence this", ",".join(extra), regressor._target_)
+        return ()
+    base = [s.strip() for s in str(regressor.allowed_symbols).split(",") if s.strip()]
+    added = [s for s in extra if s not in base]
+    if not added:
+        return ()
+    extended = ",".join(base + added)
+    try:
+        check_regressor({**regressor, "allowed_symbols": extended})
+    except ConfigError as e:
+        raise ConfigError(f"dynamics_model.selection.alternative_symbols={g.selection.alternative_symbols}: "
+                          f"{str(e).split(': ', 1)[-1]}") from None
+    return None, extended
 
 
 def _smaller(regressor: omegaconf.DictConfig) -> omegaconf.DictConfig:

@@ -1,0 +1,63 @@
+"""Each output's operator set chosen on held-out rows (selection.alternative_symbols): every other
+search adds the hinge operators, and the pooled choice on the shell keeps them only where the data
+have a kink."""
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from conftest import TINY_OPERON
+from mbrl_symbolic import ConfigError, SymbolicEnsemble
+from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round
+
+HINGES = {"fmin", "fmax"}
+SMOOTH = "add,sub,mul,aq,constant,variable,sin,cos"
+
+
+def _round(law, caplog, alternate=True):
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-2, 2, (300, 1))
+    y = law(x[:, 0])[:, None] + 1e-3 * rng.standard_normal((300, 1))
+    data = [canonical_rows(x[i], y[i]) for i in rng.integers(0, 300, (3, 300))]
+    settings = FitSettings(regressor=OmegaConf.create({**TINY_OPERON, "n_threads": 1, "generations": 60,
+                                                       "max_evaluations": 20000}),
+                           holdout="shell", pool=True, operator_sets=(None, SMOOTH + ",fmin,fmax") if alternate else ())
+    with caplog.at_level("INFO"):
+        result = fit_round(data, settings, seed=0, round_index=0, names=["y"])
+    return [any(n[0] in HINGES for n in row[0].nodes) for row in result.members], result
+
+
+def test_a_kink_in_the_data_becomes_part_of_every_members_law(caplog):
+    kinked, result = _round(lambda x: np.minimum(x, 0.5), caplog)
+    assert all(kinked), [str(row[0].nodes) for row in result.members]
+    assert "laws with fmax,fmin (of 3 members): {'y': 3}" in caplog.text
+    plain, _ = _round(lambda x: np.minimum(x, 0.5), caplog, alternate=False)
+    assert not any(plain)  # the default operators have no hinge
+
+
+def test_a_smooth_law_stays_smooth(caplog):
+    kinked, result = _round(lambda x: np.sin(1.5 * x) + 0.3 * x, caplog)
+    assert not any(kinked), [str(row[0].nodes) for row in result.members]
+
+
+def test_the_searches_of_an_output_take_the_operator_sets_in_turn():
+    model = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON)
+    assert model.settings.operator_sets == (None, SMOOTH + ",fmin,fmax")
+    assert SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection={"alternative_symbols": None}
+                            ).settings.operator_sets == ()
+    with_hinges = {**TINY_OPERON, "allowed_symbols": SMOOTH + ",fmax,fmin"}
+    assert SymbolicEnsemble(2, 2, "cpu", with_hinges).settings.operator_sets == ()  # nothing to alternate
+
+
+def test_unknown_alternative_symbols_are_refused_with_the_valid_ones():
+    with pytest.raises(ConfigError, match=r"selection.alternative_symbols=fmin,hinge: unknown symbol\(s\) 'hinge'; "
+                                          "valid symbols: "):
+        SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection={"alternative_symbols": "fmin,hinge"})
+
+
+def test_a_regressor_without_operator_sets_reports_that_they_are_not_applied(caplog):
+    sindy = {"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 1, "n_frequencies": 0}
+    with caplog.at_level("WARNING"):
+        model = SymbolicEnsemble(2, 2, "cpu", sindy)
+    assert model.settings.operator_sets == ()
+    assert "selection.alternative_symbols=fmin,fmax is not applied: mbrl_symbolic.regressors.SINDyRegressor has " \
+           "no allowed_symbols" in caplog.text
