@@ -116,12 +116,13 @@ class SelectionConfig:
         "then refitted on its own rows), so a law one member's search found serves all; false: its own only.",
         True)
     alternative_symbols: Optional[str] = _doc(
-        "Operators (Operon symbols, comma-separated) that every other search of an output adds to "
-        "regressor.allowed_symbols (odd members, or odd shared searches). The pooled choice on the held-out "
-        "rows keeps a law with them only where it is the smallest within the rule's reach (one_se: a standard "
-        "error), so a joint limit, a clip or a contact in the data becomes part of the law while smooth laws "
-        "stay smooth; with one search per output, the regressor's own symbols only. null: every search uses "
-        "allowed_symbols.", "fmin,fmax")
+        "Operators (Operon symbols, comma-separated; e.g. fmin,fmax for joint limits, clips and contacts) "
+        "that every other search of an output adds to regressor.allowed_symbols (odd members, or odd shared "
+        "searches). The pooled choice on the held-out rows keeps a law with them only where it is the smallest "
+        "within the rule's reach (one_se: a standard error), so a kink in the data becomes part of the law while "
+        "smooth laws stay smooth; with one search per output, the regressor's own symbols only. null: every "
+        "search uses allowed_symbols (the default: measured, fmin,fmax cost the toy's reward law in one seed "
+        "of three).")
     shell_fraction: float = _doc(
         "The fraction of the distinct rows that form the shell (with fewer than 3 such rows a round uses "
         "out_of_bag).", 0.2)

@@ -40,12 +40,12 @@ def test_a_smooth_law_stays_smooth(caplog):
 
 
 def test_the_searches_of_an_output_take_the_operator_sets_in_turn():
-    model = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON)
+    hinges = {"alternative_symbols": "fmin,fmax"}
+    model = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection=hinges)
     assert model.settings.operator_sets == (None, SMOOTH + ",fmin,fmax")
-    assert SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection={"alternative_symbols": None}
-                            ).settings.operator_sets == ()
+    assert SymbolicEnsemble(2, 2, "cpu", TINY_OPERON).settings.operator_sets == ()  # the default
     with_hinges = {**TINY_OPERON, "allowed_symbols": SMOOTH + ",fmax,fmin"}
-    assert SymbolicEnsemble(2, 2, "cpu", with_hinges).settings.operator_sets == ()  # nothing to alternate
+    assert SymbolicEnsemble(2, 2, "cpu", with_hinges, selection=hinges).settings.operator_sets == ()  # nothing to add
 
 
 def test_unknown_alternative_symbols_are_refused_with_the_valid_ones():
@@ -57,7 +57,7 @@ def test_unknown_alternative_symbols_are_refused_with_the_valid_ones():
 def test_a_regressor_without_operator_sets_reports_that_they_are_not_applied(caplog):
     sindy = {"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 1, "n_frequencies": 0}
     with caplog.at_level("WARNING"):
-        model = SymbolicEnsemble(2, 2, "cpu", sindy)
+        model = SymbolicEnsemble(2, 2, "cpu", sindy, selection={"alternative_symbols": "fmin,fmax"})
     assert model.settings.operator_sets == ()
     assert "selection.alternative_symbols=fmin,fmax is not applied: mbrl_symbolic.regressors.SINDyRegressor has " \
            "no allowed_symbols" in caplog.text

@@ -94,7 +94,7 @@ def test_the_search_cap_gives_each_output_its_share_of_shared_searches(caplog):
     with caplog.at_level("INFO"):
         model = SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 18})
     assert model.settings.shared_searches == 3
-    assert "3 shared searches per output instead of 7 members x 5 outputs" in caplog.text
+    assert "shared searches per output: 3 (instead of one per member: 7 members x 5 outputs)" in caplog.text
     assert SymbolicEnsemble(4, 2, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 18}
                             ).settings.shared_searches is None  # 14 searches: the members search their own rows
     assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 2}

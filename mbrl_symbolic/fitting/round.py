@@ -171,13 +171,16 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
               time_limit: Optional[float] = None, previous: Optional[Previous] = None,
               backend: Optional[Backend] = None, names: Optional[Sequence[str]] = None,
               progress: Optional[bool] = None) -> RoundResult:
-    """Fits every output of every member on that member's rows.
+    """Fits every output of every member: one search per member on its own rows, or
+    (``settings.shared_searches``) a few per output on all members' rows that every member chooses
+    among and refits on its own.
 
     Args:
         data: per member, inputs (N_m, D) and targets (N_m, out); rows may hold NaN or inf.
         settings: how each output is fitted (:class:`~mbrl_symbolic.fitting.output.FitSettings`).
         seed, round_index: fit (member, output) of round ``round_index`` is seeded from
-            ``(seed, member, output, round_index)``, so the result does not depend on the backend.
+            ``(seed, member, output, round_index)`` (shared search ``k`` as member
+            ``members + 1 + k``), so the result does not depend on the backend.
         time_limit: wall-clock seconds for the whole round, or None. With a sequential backend
             (:attr:`~mbrl_symbolic.backends.Backend.sequential`) each fit's ``max_time`` is what is
             left of the round shared among the fits left; with a parallel one, the round's share

@@ -151,8 +151,8 @@ def shared_searches(g: groups.Groups, members: int, outputs: int) -> Optional[in
                     cap, members, outputs)
         return None
     per_output = max(1, cap // outputs)
-    log.info("budget.max_searches=%d: %d shared searches per output instead of %d members x %d outputs", cap,
-             per_output, members, outputs)
+    log.info("budget.max_searches=%d: shared searches per output: %d (instead of one per member: %d members x %d "
+             "outputs)", cap, per_output, members, outputs)
     return per_output
 
 
