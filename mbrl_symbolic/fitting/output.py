@@ -102,9 +102,10 @@ class OutputFit:
     (raw inputs, held-out errors in the target's units), its own held-out mean squared error (NaN
     without held-out rows), whether the time limit stopped the search, whether the previous
     round's expression was kept, the fit's wall-clock seconds, the log-variance expression of
-    its noise model (None for a deterministic model; the round fits it, :func:`fit_noise_model`), and the chosen law's mean squared errors,
-    before any refit on the held-out rows, on unseen rows among the fitted ones (``inside``) and
-    on the rows beyond them (``beyond``, NaN unless the shell was held out)."""
+    its noise model (None for a deterministic model; the round fits it, :func:`fit_noise_model`),
+    and the chosen law's mean squared errors, before any refit on the held-out rows, on unseen
+    rows among the fitted ones (``inside``) and on the rows beyond them (``beyond``, NaN unless
+    the shell was held out)."""
 
     expression: Expression
     front: List[FrontEntry]
