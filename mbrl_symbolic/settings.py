@@ -184,8 +184,9 @@ class MultistepConfig:
 
     horizon: int = _doc(
         "More than 1: after the search, fine-tune each member's constants on open-loop rollouts of this many "
-        "steps along its training trajectories (kept unless an out-of-bag one-step error more than doubles); "
-        "1 fits one-step errors only.", 1)
+        "steps along the first two thirds of the training trajectories, the one-step error kept in the loss; "
+        "kept where they roll out better on the last thirds and no out-of-bag one-step error more than "
+        "doubles. Needs unbroken trajectories (overrides.validation_ratio=0); 1 fits one-step errors only.", 1)
     iterations: int = _doc("L-BFGS iterations of that fine-tuning, which bound its cost.", 50)
 
     def __post_init__(self):
@@ -219,11 +220,16 @@ class EvaluatorConfig:
     name: EvaluatorName = _doc(
         "compiled: the planner's no-grad CPU calls run as one C function per round (the torch path where no "
         "C compiler is found); torch: traced torch graphs only.", EvaluatorName.compiled)
+    threads: int = _doc(
+        "Threads of the compiled path's C loop for the planner's batches (a batch is split into chunks of "
+        "at least 2048 rows); 2 uses both cores of a 2-core machine, which the search leaves idle while PETS "
+        "plans. The torch path uses torch_num_threads.", 2)
     output_clip_margin: float = _doc(
         "Predictions are clipped to the training targets' range widened by this many times its width "
         "(a NaN or inf becomes the target mean), so no runaway value reaches the planner.", 10.0)
 
     def __post_init__(self):
+        _check("evaluator.threads", self.threads, low=1, integer=True, optional=False)
         _check("evaluator.output_clip_margin", self.output_clip_margin, strict=True, optional=False)
 
 

@@ -60,24 +60,24 @@ def measure(cfg: omegaconf.DictConfig) -> dict:
     model = _common.build_model(cfg, env)
     train_s = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer)
     n_windows, nmse = score(model, test, m.steps)
-    return {"env": _sweep.choice("overrides"), "seed": seed,
+    return {"env": _sweep.choice("overrides"), "system": str(cfg.overrides.env), "seed": seed,
             "multistep_horizon": int(cfg.dynamics_model.multistep.horizon), "steps": int(m.steps),
             "windows": n_windows, "open_loop_nmse": nmse, "train_s": round(train_s, 1)}
 
 
 def summarise(rows: List[Dict], out: pathlib.Path) -> None:
-    """``open_loop_summary.md``: median [min, max] over seeds per environment and horizon (one table
-    per number of steps scored)."""
+    """``open_loop_summary.md``: median [min, max] over seeds per system (``overrides.env``) and
+    horizon (one table per number of steps scored)."""
     text = ""
     for steps in sorted({r["steps"] for r in rows}):
         scored, table = _sweep.cells(rows, steps=steps), []
-        for env_name in sorted({r["env"] for r in scored}):
+        for system in sorted({r["system"] for r in scored}):
             for horizon in sorted({r["multistep_horizon"] for r in scored}):
-                sel = _sweep.cells(scored, env=env_name, multistep_horizon=horizon)
-                table.append([env_name, horizon, _common.median_range([r["open_loop_nmse"] for r in sel]),
+                sel = _sweep.cells(scored, system=system, multistep_horizon=horizon)
+                table.append([system, horizon, _common.median_range([r["open_loop_nmse"] for r in sel]),
                               _common.median_range([r["train_s"] for r in sel], "{:.0f}"),
                               _common.median_range([r["windows"] for r in sel], "{:.0f}")])
-        header = ["env", "multistep_horizon", f"{steps}-step open-loop NMSE (elites)", "round (s)", "held-out windows"]
+        header = ["system", "multistep_horizon", f"{steps}-step open-loop NMSE (elites)", "round (s)", "held-out windows"]
         text += ("\n" if text else "") + _common.markdown_table(header, table)
     (out / "open_loop_summary.md").write_text(text)
     print(text)

@@ -1,5 +1,7 @@
 """Evaluation: Operon's own evaluator, sympy and numpy as oracles for the compiled torch graphs,
 and the guard between the expressions and the planner."""
+import concurrent.futures
+
 import numpy as np
 import pyoperon
 import pytest
@@ -187,6 +189,31 @@ def test_the_compiled_path_serves_float32_and_leaves_gradients_to_torch():
     x.requires_grad_(True)
     compiled.routed([0, 1, 2], x, c, positions).sum().backward()  # through the traced torch path
     torch.testing.assert_close(x.grad[:, 0], 2 * torch.cos(x.detach()[:, 0]))
+
+
+def test_threads_split_a_large_batch_into_chunks_with_the_same_rows_and_counts(monkeypatch):
+    from mbrl_symbolic.evaluation import compiled as module
+
+    members = _members([[("mul",), ("const", 2.0), ("sin",), ("var", 0)], [("log",), ("var", 1)]] * 3)
+    x = torch.randn(3 * 2048 + 5, 3, dtype=torch.float64)  # log of a negative input: NaN, counted
+    positions = torch.randint(3, (len(x),), generator=torch.Generator().manual_seed(0))
+    calls = []
+    submit = concurrent.futures.ThreadPoolExecutor.submit
+    monkeypatch.setattr(concurrent.futures.ThreadPoolExecutor, "submit",
+                        lambda pool, fn, *args: calls.append(args) or submit(pool, fn, *args))
+    out, counts = [], []
+    for threads in (1, 3):
+        evaluator, guard = module.CompiledEvaluator(members, threads=threads), OutputGuard(2, 10.0)
+        guard.set_band(np.array([-5.0, -5.0]), np.array([5.0, 5.0]), np.array([0.0, 0.5]))
+        c = torch.tensor(evaluator.initial_constants, dtype=torch.float64)
+        with torch.no_grad():
+            out.append(evaluator.routed([2, 0, 1], x, c, positions, guard))
+        counts.append(int(guard.nonfinite_outputs))
+    assert calls == [(2049, 4099), (4099, 6149)] and evaluator.build_seconds is not None  # this thread and two
+    torch.testing.assert_close(out[0], out[1], rtol=0, atol=0)
+    assert counts[0] == counts[1] == int((x[:, 1] < 0).sum())
+    with pytest.raises(ValueError, match="threads must be at least 1"):
+        module.CompiledEvaluator(members, threads=0)
 
 
 def test_without_a_c_compiler_the_torch_path_serves(monkeypatch, caplog):

@@ -113,57 +113,6 @@ def test_a_hostile_equation_on_the_command_line_stops_the_run_with_one_message(t
     assert not (tmp_path / "PWNED").exists() and not list(tmp_path.rglob("replay_buffer.npz"))
 
 
-def test_rollout_windows_follow_the_trajectories_and_fine_tuning_fixes_what_rollouts_see():
-    from mbrl_symbolic.expression import Expression
-    from mbrl_symbolic.fitting.multistep import fine_tune, windows
-
-    rng = np.random.default_rng(0)
-    s, rows = np.zeros(1), []
-    for _ in range(60):  # one trajectory of s' = 0.9 s + 0.1 a
-        a = rng.uniform(-1, 1, 1)
-        nxt = 0.9 * s + 0.1 * a
-        rows.append((np.concatenate([s, a]), nxt - s))
-        s = nxt
-    x, y = (np.array(v) for v in zip(*rows))
-    order = rng.permutation(60)  # rows arrive shuffled, as the trainer's batches do
-    start, actions, targets = windows(x[order], y[order], [True], horizon=5, limit=100)
-    assert len(start) == 60 - 4  # every start with 4 successors
-    np.testing.assert_allclose(targets[:, 0, 0], start[:, 0] + y[order][[list(x[order][:, 0]).index(v) for v in start[:, 0]], 0])
-    # delta = c0 * s + c1 * a, mis-set: fine-tuning on 5-step rollouts finds the law
-    wrong = Expression((("add",), ("mul",), ("const", -0.3), ("var", 0), ("mul",), ("const", 0.05), ("var", 1)), 2)
-    tuned = fine_tune([wrong], (start, actions, targets), [True], iterations=100)[0]
-    np.testing.assert_allclose(tuned.constants, [-0.1, 0.1], atol=1e-6)
-
-
-def test_rollout_constants_are_kept_only_where_the_out_of_bag_one_step_error_holds(monkeypatch):
-    import omegaconf
-    from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round, multistep
-
-    rng = np.random.default_rng(1)
-    s, rows = np.zeros(1), []
-    for _ in range(80):  # one trajectory of s' = 0.9 s + 0.1 a, rows in two members' bootstraps
-        a = rng.uniform(-1, 1, 1)
-        rows.append((np.concatenate([s, a]), 0.9 * s + 0.1 * a - s))
-        s = 0.9 * s + 0.1 * a
-    x, y = (np.array(v) for v in zip(*rows))
-    data = [canonical_rows(x[i], y[i]) for i in (rng.integers(0, 80, 80) for _ in range(2))]
-    regressor = omegaconf.OmegaConf.create({"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 1,
-                                            "n_frequencies": 0, "threshold": 0.0})
-    one_step = fit_round(data, FitSettings(regressor, delta=(True,)), seed=0, round_index=0)
-    tuning = FitSettings(regressor, delta=(True,), multistep_horizon=5)
-    honest = fit_round(data, tuning, seed=0, round_index=0)  # the exact law: tuning keeps it to round-off
-    for a, b in zip(honest.members, one_step.members):
-        np.testing.assert_allclose(a[0].constants, b[0].constants, atol=1e-6)
-
-    def overfit(outputs, *args, **kwargs):  # constants that serve no row
-        return [e.with_constants([3.0 * c + 0.1 for c in e.constants]) for e in outputs]
-
-    monkeypatch.setattr(multistep, "fine_tune", overfit)
-    guarded = fit_round(data, tuning, seed=0, round_index=0)
-    assert [[e.to_json() for e in row] for row in guarded.members] == \
-        [[e.to_json() for e in row] for row in one_step.members]
-
-
 @pytest.mark.parametrize("exponent", ["2", "3", "4", "0.5", "-1", "-2", "-3", "-4", "-0.5", "1", "2.5", "-5"])
 def test_written_powers_are_read_as_the_sympy_forms_are(exponent):
     import sympy

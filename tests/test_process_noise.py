@@ -30,3 +30,21 @@ def test_an_env_whose_state_is_none_before_reset_and_then_its_observation_is_kep
     obs, _ = env.reset(seed=0)
     noisy, *_ = env.step(1)
     np.testing.assert_allclose(env.unwrapped.state, noisy, rtol=1e-6)
+
+
+def test_observation_noise_is_in_what_the_agent_sees_and_not_in_the_dynamics():
+    cfg = omegaconf.OmegaConf.create({"seed": 0, "overrides": {
+        "env": "gym___MountainCarContinuous-v0", "term_fn": "no_termination", "observation_noise": [0.01, 0.001]}})
+    env, *_ = make_env(cfg)
+    clean = gym.make("MountainCarContinuous-v0")
+    obs, _ = env.reset(seed=3)
+    clean_obs, _ = clean.reset(seed=3)
+    seen, true = [obs], [clean_obs]
+    for _ in range(300):
+        seen.append(env.step([0.5])[0])
+        true.append(clean.step([0.5])[0])
+    error = np.array(seen) - np.array(true)  # the same trajectory, seen through the noise
+    np.testing.assert_allclose(error.std(axis=0), [0.01, 0.001], rtol=0.15)
+    assert abs(error.mean(axis=0)).max() < 3e-3 and np.array(seen).dtype == np.float32
+    with pytest.raises(ConfigError, match=r"overrides.observation_noise must be one number >= 0 or 2 of them"):
+        make_env(omegaconf.OmegaConf.merge(cfg, {"overrides": {"observation_noise": [0.1, 0.1, 0.1]}}))

@@ -24,10 +24,10 @@ def test_open_loop_scores_both_fits(tmp_path):
                                 *TINY_SYMBOLIC, "dynamics_model.multistep.iterations=5"], tmp_path)
     table = sweep_rows(out)
     assert sorted(r["multistep_horizon"] for r in table) == [1, 3]
-    assert all(r["env"] == "pets_cartpole" and r["steps"] == 3 for r in table)
+    assert all(r["env"] == "pets_cartpole" and r["system"] == "cartpole_continuous" and r["steps"] == 3 for r in table)
     assert all(r["windows"] > 0 and r["open_loop_nmse"] >= 0 for r in table)
     summary = (out / "open_loop_summary.md").read_text()
-    assert "3-step open-loop NMSE" in summary and summary.count("| pets_cartpole |") == 2
+    assert "3-step open-loop NMSE" in summary and summary.count("| cartpole_continuous |") == 2
 
 
 def test_noise_scores_calibration_and_runs_pets(tmp_path):

@@ -11,6 +11,7 @@ _EXPORTS = {
     "TOY_1D_ID": "registration",
     "SWIMMER_V4_ID": "registration",
     "register_envs": "registration",
+    "ObservationNoise": "observation_noise",
     "ProcessNoise": "process_noise",
     "Toy1DEnv": "toy_1d",
     "toy_1d_reward": "toy_1d",

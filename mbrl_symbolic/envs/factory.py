@@ -8,6 +8,7 @@ import omegaconf
 
 from mbrl_symbolic.checks import ConfigError
 
+from .observation_noise import ObservationNoise
 from .process_noise import ProcessNoise
 from .registration import SWIMMER_V4_ID
 
@@ -30,14 +31,16 @@ def make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Cal
     fails deep inside gymnasium. Upstream's ``mbpo_halfcheetah`` names a mujoco-py env (``-v2``).
     Both raise a ``ConfigError`` that names the problem and the fix. ``gym___Swimmer-v4`` builds
     :data:`SWIMMER_V4_ID` (gymnasium's cannot load on MuJoCo 3; see ``envs/mujoco_v4.py``). With
-    ``overrides.process_noise`` (one standard deviation, or one per observation dimension) the env
-    is wrapped in :class:`ProcessNoise`.
+    ``overrides.process_noise`` or ``overrides.observation_noise`` (one standard deviation, or one
+    per observation dimension) the env is wrapped in :class:`ProcessNoise` (noise in the dynamics)
+    or :class:`ObservationNoise` (noise in what the agent sees), or both.
     """
     env, term_fn, reward_fn = _make_env(cfg)
-    sigma = omegaconf.OmegaConf.select(cfg, "overrides.process_noise", default=None)
-    if sigma is not None:
-        sigma = omegaconf.OmegaConf.to_container(sigma) if isinstance(sigma, omegaconf.ListConfig) else sigma
-        env = ProcessNoise(env, sigma, seed=cfg.get("seed"))
+    for key, wrapper in (("process_noise", ProcessNoise), ("observation_noise", ObservationNoise)):
+        sigma = omegaconf.OmegaConf.select(cfg, f"overrides.{key}", default=None)
+        if sigma is not None:
+            sigma = omegaconf.OmegaConf.to_container(sigma) if isinstance(sigma, omegaconf.ListConfig) else sigma
+            env = wrapper(env, sigma, seed=cfg.get("seed"))
     return env, term_fn, reward_fn
 
 

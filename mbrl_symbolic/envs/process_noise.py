@@ -11,6 +11,16 @@ _FIX = ("Use an env whose observation is its state (toy_1d, cartpole_continuous,
         "MountainCar, InvertedPendulum-v4), or leave overrides.process_noise unset.")
 
 
+def standard_deviations(sigma: Union[float, Sequence[float]], size: int, key: str) -> np.ndarray:
+    """``sigma`` as ``size`` standard deviations (one number is used for all); a ``ConfigError``
+    that names ``key`` unless they are finite and >= 0."""
+    sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (size,)).copy() if np.ndim(sigma) == 0 \
+        else np.asarray(sigma, dtype=np.float64)
+    if sigma.shape != (size,) or not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
+        raise ConfigError(f"{key} must be one number >= 0 or {size} of them, got {sigma.tolist()}.")
+    return sigma
+
+
 class ProcessNoise(gym.Wrapper):
     """Adds ``N(0, sigma^2)`` to the next state of every step, so the dynamics become stochastic:
     the noisy state is what the agent observes and where the environment goes on from.
@@ -32,11 +42,7 @@ class ProcessNoise(gym.Wrapper):
     def __init__(self, env: gym.Env, sigma: Union[float, Sequence[float]], seed: Optional[int] = None):
         super().__init__(env)
         size = env.observation_space.shape[0]
-        sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (size,)).copy() if np.ndim(sigma) == 0 \
-            else np.asarray(sigma, dtype=np.float64)
-        if sigma.shape != (size,) or not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
-            raise ConfigError(f"overrides.process_noise must be one number >= 0 or {size} of them, got {sigma.tolist()}.")
-        self.sigma = sigma
+        self.sigma = standard_deviations(sigma, size, "overrides.process_noise")
         self._get, self._set = self._accessors(env.unwrapped, size)
         self._rng = np.random.default_rng(seed)
 

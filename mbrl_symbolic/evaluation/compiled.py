@@ -3,10 +3,13 @@ per set of expressions with the system's C compiler and called through ctypes.
 
 One call evaluates each row with the member it is routed to and applies the guard (non-finite
 values replaced and counted, the clip band) in the same loop, in double precision, for float32 or
-float64 rows on the CPU. The constants are passed at every call, so refitted constants need no
+float64 rows on the CPU. With ``threads`` > 1 a large batch is split into that many contiguous
+chunks, each run by the same function on a thread of a standard-library pool (ctypes releases the
+GIL during the call), so the planner's batches use the cores that the search used. The constants are passed at every call, so refitted constants need no
 rebuild; the shared library is cached by the hash of its source. Without a C compiler, or on any
 other device, or when gradients are needed, the traced torch path serves instead (one log line).
 """
+import concurrent.futures
 import ctypes
 import hashlib
 import logging
@@ -170,13 +173,21 @@ class CompiledEvaluator(Evaluator):
 
     Args:
         members (sequence of sequences of Expression): ``members[m][o]``.
+        threads (int): threads of a call's C loop; a batch is split only where each thread gets at
+            least ``MIN_ROWS_PER_THREAD`` rows, since a smaller share costs more to hand over
+            than it saves.
     """
 
+    MIN_ROWS_PER_THREAD = 2048
     _unavailable_logged = False
 
-    def __init__(self, members: Sequence[Sequence[Expression]]):
+    def __init__(self, members: Sequence[Sequence[Expression]], threads: int = 1):
         super().__init__(members)
+        if int(threads) < 1:
+            raise ValueError(f"threads must be at least 1, got {threads}")
         self.torch = TracedEvaluator(members)
+        self.threads = int(threads)
+        self._pool: Optional[concurrent.futures.ThreadPoolExecutor] = None
         self._lib: Optional[ctypes.CDLL] = None
         self._failed = False
         self._positions_of: Dict[Tuple[int, ...], torch.Tensor] = {}
@@ -203,16 +214,31 @@ class CompiledEvaluator(Evaluator):
             high, fallback = -low, torch.zeros(self.n_outputs, dtype=torch.float64)
         else:
             low, high, fallback = guard.output_low, guard.output_high, guard.output_fallback
-        out = torch.empty(x.shape[0], self.n_outputs, dtype=x.dtype)
+        n = x.shape[0]
+        out = torch.empty(n, self.n_outputs, dtype=x.dtype)
         fn = lib.routed_f32 if x.dtype == torch.float32 else lib.routed_f64
-        bad = fn(x.data_ptr(), x.shape[0], positions.data_ptr(), elites.data_ptr(), len(key), c.data_ptr(),
-                 low.data_ptr(), high.data_ptr(), fallback.data_ptr(), out.data_ptr())
-        if bad == -2:
+        row_in, row_out = x.shape[1] * x.element_size(), self.n_outputs * out.element_size()
+
+        def rows(begin: int, end: int) -> int:  # the C loop on rows [begin, end)
+            return fn(x.data_ptr() + begin * row_in, end - begin, positions.data_ptr() + begin * positions.element_size(), elites.data_ptr(),
+                      len(key), c.data_ptr(), low.data_ptr(), high.data_ptr(), fallback.data_ptr(),
+                      out.data_ptr() + begin * row_out)
+
+        chunks = max(1, min(self.threads, n // self.MIN_ROWS_PER_THREAD))
+        bounds = [n * k // chunks for k in range(chunks + 1)]
+        if chunks == 1:
+            results = [rows(0, n)]
+        else:
+            if self._pool is None:
+                self._pool = concurrent.futures.ThreadPoolExecutor(self.threads - 1, "mbrl_symbolic_c")
+            others = [self._pool.submit(rows, a, b) for a, b in zip(bounds[1:-1], bounds[2:])]
+            results = [rows(bounds[0], bounds[1])] + [f.result() for f in others]
+        if any(bad == -2 for bad in results):
             raise ValueError(f"positions must lie in [0, {len(key)}) and members in [0, {len(self.members)})")
-        if bad < 0:
+        if any(bad < 0 for bad in results):
             raise MemoryError("the compiled planner path could not allocate its row order")
         if guard is not None:
-            guard.nonfinite_outputs += bad
+            guard.nonfinite_outputs += sum(results)
         return out
 
     def _library(self) -> Optional[ctypes.CDLL]:
@@ -229,5 +255,5 @@ class CompiledEvaluator(Evaluator):
         return self._lib
 
     def __getstate__(self):
-        # A loaded library does not pickle or deep-copy; it is loaded again (from the cache) on use.
-        return {**self.__dict__, "_lib": None}
+        # A loaded library and a thread pool do not pickle or deep-copy; both are made again on use.
+        return {**self.__dict__, "_lib": None, "_pool": None}

@@ -317,31 +317,8 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
     all_y = np.concatenate([y for _, y in finite_data])
     if settings.multistep_horizon > 1:
-        start_tuning, n_windows, kept = time.perf_counter(), 0, 0
-        for m, row in enumerate(fits):
-            # Each member is tuned on windows of its own rows and checked on its out-of-bag rows: a
-            # handful of windows can pull constants that serve them and nothing else.
-            own = np.unique(np.concatenate(finite_data[m], axis=1), axis=0)
-            width = finite_data[m][0].shape[1]
-            windows = multistep.windows(own[:, :width], own[:, width:], settings.delta, settings.multistep_horizon,
-                                        settings.multistep_windows, fit_seed(seed, m, n_outputs, round_index))
-            n_windows += len(windows[0])
-            tuned = multistep.fine_tune([f.expression for f in row], windows, settings.delta,
-                                        settings.multistep_iterations, fixed[:len(settings.delta)])
-            x_val, y_val = held_out[m]
-
-            def worse(o: int, fit: OutputFit, expr: Expression) -> bool:
-                if expr is fit.expression or not len(y_val) or not math.isfinite(fit.error):
-                    return False
-                return not mse(expr, (x_val, y_val[:, o])) <= 2 * fit.error + 1e-12 * float(np.var(y_val[:, o]))
-
-            if not any(worse(o, f, e) for o, (f, e) in enumerate(zip(row, tuned))):
-                kept += any(e is not f.expression for f, e in zip(row, tuned))
-                # The held-out error stays the one-step error of the search (reuse compares one-step fits).
-                for fit, expr in zip(row, tuned):
-                    fit.expression = expr
-        log.info("multi-step constants: %d windows of %d steps, kept for %d of %d members, %.1f s", n_windows,
-                 settings.multistep_horizon, kept, n_members, time.perf_counter() - start_tuning)
+        _tune_multistep(fits, finite_data, held_out, fixed[:len(settings.delta)], settings,
+                        fit_seed(seed, n_members, n_outputs, round_index))
     if settings.noise_model is not None:
         # On the final expressions' residuals, so every law's noise is its own (after pooling,
         # refits and multi-step tuning), on rows that fitted none of its constants.
@@ -393,3 +370,46 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                        target_low=all_y.min(axis=0), target_high=all_y.max(axis=0), target_mean=all_y.mean(axis=0),
                        rows=[len(y) for _, y in finite_data], dropped_rows=dropped, time_bound_fits=time_bound,
                        wall_s=wall)
+
+
+def _tune_multistep(fits: List[List[OutputFit]], data: List[Rows], held_out: List[Rows], frozen: Sequence[bool],
+                    settings: FitSettings, seed: int) -> None:
+    """Each member's constants fine-tuned on open-loop windows (:mod:`.multistep`), in place: on
+    the windows of the round's trajectories that end in the first two thirds of each (all
+    members' rows together, since a bootstrap sample breaks the chains), with the one-step error
+    on the member's own rows in the loss. Kept where the member rolls out better on the windows
+    of the last thirds and no output's one-step error on its out-of-bag rows more than doubles."""
+    start, delta, horizon = time.perf_counter(), settings.delta, settings.multistep_horizon
+    width = data[0][0].shape[1]
+    union = np.unique(np.concatenate([np.concatenate(rows, axis=1) for rows in data]), axis=0)
+    tune, check = multistep.split_windows(union[:, :width], union[:, width:], delta, horizon,
+                                          settings.multistep_windows, seed)
+    if not len(tune[0]) or not len(check[0]):
+        log.info("multi-step constants: not tuned, the trajectories hold %d tuning and %d checking windows of "
+                 "%d steps (a trajectory needs about %d unbroken rows for both; MBRL-lib's validation split, "
+                 "overrides.validation_ratio, takes rows out of them at random)", len(tune[0]), len(check[0]),
+                 horizon, 3 * horizon)
+        return
+    kept, ratios = 0, []
+    for m, row in enumerate(fits):
+        current = [f.expression for f in row]
+        tuned = multistep.fine_tune(current, tune, delta, settings.multistep_iterations, frozen, data[m])
+        if all(a is b for a, b in zip(tuned, current)):
+            continue
+        before, after = multistep.rollout_error(current, check, delta), multistep.rollout_error(tuned, check, delta)
+        x_val, y_val = held_out[m]
+
+        def worse(o: int, fit: OutputFit, expr: Expression) -> bool:
+            if expr is fit.expression or not len(y_val) or not math.isfinite(fit.error):
+                return False
+            return not mse(expr, (x_val, y_val[:, o])) <= 2 * fit.error + 1e-12 * float(np.var(y_val[:, o]))
+
+        if after < before and not any(worse(o, f, e) for o, (f, e) in enumerate(zip(row, tuned))):
+            kept += 1
+            ratios.append(after / before if before > 0 else 1.0)
+            # The held-out error stays the one-step error of the search (reuse compares one-step fits).
+            for fit, expr in zip(row, tuned):
+                fit.expression = expr
+    change = f" (their checking windows' open-loop NMSE x{np.median(ratios):.2f}, median)" if ratios else ""
+    log.info("multi-step constants: %d tuning and %d checking windows of %d steps; kept for %d of %d members%s, "
+             "%.1f s", len(tune[0]), len(check[0]), horizon, kept, len(fits), change, time.perf_counter() - start)

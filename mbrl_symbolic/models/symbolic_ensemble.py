@@ -1,4 +1,5 @@
 """A bootstrap ensemble of symbolic world models that MBRL-lib's stock PETS trains unchanged."""
+import functools
 import hashlib
 import logging
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
@@ -11,8 +12,8 @@ from mbrl.models import Ensemble
 
 from mbrl_symbolic.backends import Backend, make_backend
 from mbrl_symbolic.checks import ConfigError, check_choice, check_number
-from mbrl_symbolic.evaluation import (EVALUATORS, DataSupport, Evaluator, LogVariance, OutputGuard,
-                                      members_with_constants)
+from mbrl_symbolic.evaluation import (EVALUATORS, CompiledEvaluator, DataSupport, Evaluator, LogVariance,
+                                      OutputGuard, members_with_constants)
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import RoundResult, canonical_rows, fit_round
 from mbrl_symbolic.regressors import RegressorCfg
@@ -88,6 +89,8 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
         self.groups = g
         self.settings = fit_settings(self.regressor_cfg, self.variables, in_size, g, ensemble_size, out_size)
         self.evaluator_cls = EVALUATORS[g.evaluator.name.value]
+        if self.evaluator_cls is CompiledEvaluator:
+            self.evaluator_cls = functools.partial(CompiledEvaluator, threads=g.evaluator.threads)
         self._backend: Optional[Backend] = None
         self.seed = int(seed)
 
