@@ -33,7 +33,8 @@ def test_rollout_windows_follow_the_trajectories_and_fine_tuning_fixes_what_roll
     order = rng.permutation(60)  # rows arrive shuffled, as the trainer's batches do
     start, actions, targets = windows(x[order], y[order], [True], horizon=5, limit=100)
     assert len(start) == 60 - 4  # every start with 4 successors
-    np.testing.assert_allclose(targets[:, 0, 0], start[:, 0] + y[order][[list(x[order][:, 0]).index(v) for v in start[:, 0]], 0])
+    first = [list(x[order][:, 0]).index(v) for v in start[:, 0]]
+    np.testing.assert_allclose(targets[:, 0, 0], start[:, 0] + y[order][first, 0])
     wrong = LAW.with_constants([-0.3, 0.05])  # mis-set: fine-tuning on 5-step rollouts finds the law
     tuned = fine_tune([wrong], (start, actions, targets), [True], iterations=100)[0]
     np.testing.assert_allclose(tuned.constants, [-0.1, 0.1], atol=1e-6)

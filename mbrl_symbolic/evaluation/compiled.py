@@ -5,8 +5,9 @@ One call evaluates each row with the member it is routed to and applies the guar
 values replaced and counted, the clip band) in the same loop, in double precision, for float32 or
 float64 rows on the CPU. With ``threads`` > 1 a large batch is split into that many contiguous
 chunks, each run by the same function on a thread of a standard-library pool (ctypes releases the
-GIL during the call), so the planner's batches use the cores that the search used. The constants are passed at every call, so refitted constants need no
-rebuild; the shared library is cached by the hash of its source. Without a C compiler, or on any
+GIL during the call), so the planner's batches use the cores that the search used. The
+constants are passed at every call, so refitted constants need no rebuild; the shared library is
+cached by the hash of its source. Without a C compiler, or on any
 other device, or when gradients are needed, the traced torch path serves instead (one log line).
 """
 import concurrent.futures
@@ -218,10 +219,11 @@ class CompiledEvaluator(Evaluator):
         out = torch.empty(n, self.n_outputs, dtype=x.dtype)
         fn = lib.routed_f32 if x.dtype == torch.float32 else lib.routed_f64
         row_in, row_out = x.shape[1] * x.element_size(), self.n_outputs * out.element_size()
+        row_position = positions.element_size()
 
         def rows(begin: int, end: int) -> int:  # the C loop on rows [begin, end)
-            return fn(x.data_ptr() + begin * row_in, end - begin, positions.data_ptr() + begin * positions.element_size(), elites.data_ptr(),
-                      len(key), c.data_ptr(), low.data_ptr(), high.data_ptr(), fallback.data_ptr(),
+            return fn(x.data_ptr() + begin * row_in, end - begin, positions.data_ptr() + begin * row_position,
+                      elites.data_ptr(), len(key), c.data_ptr(), low.data_ptr(), high.data_ptr(), fallback.data_ptr(),
                       out.data_ptr() + begin * row_out)
 
         chunks = max(1, min(self.threads, n // self.MIN_ROWS_PER_THREAD))

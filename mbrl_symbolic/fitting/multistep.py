@@ -20,15 +20,19 @@ from mbrl_symbolic.expression import Expression
 Windows = Tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
+def _next_observations(x: np.ndarray, y: np.ndarray, delta: Sequence[bool]) -> np.ndarray:
+    """Each row's next observation (N, obs): ``obs + y`` for delta outputs, ``y`` otherwise."""
+    obs_size = len(delta)
+    return np.where(np.asarray(delta), x[:, :obs_size] + y[:, :obs_size], y[:, :obs_size])
+
+
 def trajectories(x: np.ndarray, y: np.ndarray, delta: Sequence[bool]) -> List[List[int]]:
     """The trajectories in rows ``x`` = [obs, act] (N, D) and ``y`` (N, out), in any order, each as
     its row indices in time order: row ``j`` follows row ``i`` when its observation is row ``i``'s
     next one (``obs + y`` for delta outputs, ``y`` otherwise) to within 1e-4 of each dimension's
     spread (targets arrive in float32, so equality would break most chains). A trajectory starts
     at a row that follows no other (rows on a cycle without such a start are left out)."""
-    obs_size = len(delta)
-    obs = x[:, :obs_size]
-    following = np.where(np.asarray(delta), obs + y[:, :obs_size], y[:, :obs_size])
+    obs, following = x[:, :len(delta)], _next_observations(x, y, delta)
     scale = np.where(obs.std(axis=0) > 0, obs.std(axis=0), 1.0)
     distance, nearest = scipy.spatial.cKDTree(obs / scale).query(following / scale, distance_upper_bound=1e-4)
     successor = np.where(np.isfinite(distance), nearest, -1)
@@ -51,8 +55,7 @@ def _windows(x: np.ndarray, y: np.ndarray, delta: Sequence[bool], chains: List[L
     actions (W, horizon, act) and true next observations (W, horizon, obs), at most ``limit`` of
     them drawn with ``seed``."""
     obs_size = len(delta)
-    obs, act = x[:, :obs_size], x[:, obs_size:]
-    following = np.where(np.asarray(delta), obs + y[:, :obs_size], y[:, :obs_size])
+    obs, act, following = x[:, :obs_size], x[:, obs_size:], _next_observations(x, y, delta)
     if len(chains) > limit:
         chains = [chains[k] for k in np.sort(np.random.default_rng(seed).choice(len(chains), limit, replace=False))]
     index = np.array(chains, dtype=np.int64).reshape(len(chains), horizon)
