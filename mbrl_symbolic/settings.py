@@ -39,6 +39,7 @@ class SelectionRule(str, enum.Enum):
     :func:`mbrl_symbolic.front.select_from_front`)."""
 
     one_se = "one_se"
+    paired_se = "paired_se"
     best = "best"
     bic = "bic"
     mdl = "mdl"
@@ -104,8 +105,10 @@ class SelectionConfig:
     """How each member's expression is chosen from the search's candidates, on held-out rows."""
 
     rule: SelectionRule = _doc(
-        "one_se: the smallest candidate within one standard error of the lowest held-out error; best: the "
-        "lowest held-out error; bic, mdl: the lowest criterion.", SelectionRule.one_se)
+        "one_se: the smallest candidate within one standard error of the lowest held-out error; paired_se: "
+        "the smallest candidate whose row-by-row excess error over the lowest is within its own standard "
+        "error (rows that every candidate misses alike, such as a joint limit, cancel); best: the lowest "
+        "held-out error; bic, mdl: the lowest criterion.", SelectionRule.one_se)
     holdout: Holdout = _doc(
         "shell: the rows whose observations lie farthest from the data's centre (shell_fraction of them) are "
         "held out of the search, which stops and chooses on them, so the chosen law must hold beyond the rows "

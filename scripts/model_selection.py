@@ -32,6 +32,9 @@ from mbrl_symbolic.front import SELECTION_RULES, select_from_front
 
 OUTPUTS = ["x", "x_dot", "theta", "theta_dot"]
 TEST_SEED = 1000  # the held-out transitions: one set for every job
+# paired_se compares candidates row by row on the rows they were chosen on, which a model's fronts do
+# not keep; the other scripts measure it with dynamics_model.selection.rule=paired_se.
+RULES = tuple(rule for rule in SELECTION_RULES if rule != "paired_se")
 
 
 def measure(cfg: omegaconf.DictConfig) -> List[Dict]:
@@ -50,7 +53,7 @@ def measure(cfg: omegaconf.DictConfig) -> List[Dict]:
     rows = []
     for member, outputs in enumerate(model.model.fronts):
         for o, front in enumerate(outputs):
-            for rule in SELECTION_RULES:
+            for rule in RULES:
                 expr = front[select_from_front(front, rule)].expression
                 with torch.no_grad():
                     pred = compile_expression(expr, 0)(x, torch.tensor(expr.constants, dtype=torch.float64)).numpy()
@@ -70,12 +73,12 @@ def summarise(rows: List[Dict], out: pathlib.Path) -> None:
             for output in ("x_dot", "theta_dot"):
                 sel = _sweep.cells(rows, size_n=n, noise=noise, output=output)
                 cells = []
-                for rule in SELECTION_RULES:
+                for rule in RULES:
                     mine = _sweep.cells(sel, rule=rule)
                     cells.append(f"{np.median([r['nodes'] for r in mine]):.0f} nodes, "
                                  f"{np.median([r['heldout_nmse'] for r in mine]):.1e}")
                 table.append([n, noise, output, *cells])
-    text = _common.markdown_table(["transitions", "noise", "output", *SELECTION_RULES], table)
+    text = _common.markdown_table(["transitions", "noise", "output", *RULES], table)
     (out / "model_selection_summary.md").write_text(text)
     print("median over seeds and members: sympy nodes, held-out NMSE\n" + text)
 

@@ -145,6 +145,28 @@ def test_pooling_gives_every_member_the_law_one_member_found():
         assert math.isnan(fit.beyond)
 
 
+@pytest.mark.parametrize("rule, chosen", [("one_se", "drift"), ("paired_se", "law")])
+def test_paired_se_keeps_a_term_that_a_joint_limit_in_the_shell_hides(rule, chosen):
+    # A cart's velocity, v' = v + 0.3 u + 0.3 theta, except against the rail (|x| > 0.85), where the
+    # force pushes it into the rail and it stays at 0. Neither candidate knows the rail, and with the
+    # pole upright there both miss it alike; only the law has the theta term.
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (2, 60, 4))  # position, velocity, theta, force
+    rail = np.abs(x[..., 0]) > 0.85
+    x[..., 1:3][rail] = 0.0
+    x[..., 3][rail] = 3.0 * np.sign(x[..., 0][rail])
+    t = np.where(rail, 0.0, x[..., 1] + 0.3 * x[..., 3] + 0.3 * x[..., 2])
+    drift = Expression((("add",), ("var", 1), ("mul",), ("const", 0.3), ("var", 3)), 4)
+    law = Expression((("add",), ("add",), ("var", 1), ("mul",), ("const", 0.3), ("var", 3),
+                      ("mul",), ("const", 0.3), ("var", 2)), 4)
+    search = OutputFit(law, [FrontEntry(drift, 5), FrontEntry(law, 9)], math.nan)  # a shared search
+    fits = [OutputFit(drift, [], math.nan) for _ in range(2)]
+    pool_output(fits, [(x[0], t[0])] * 2, [(x[1], t[1])] * 2, [(x[0], t[0])] * 2,
+                FitSettings(regressor=None, selection=rule), seed=0, searched=[search])
+    assert rail[1].sum() >= 5
+    assert all(fit.expression == {"drift": drift, "law": law}[chosen] for fit in fits)
+
+
 def test_a_round_refits_every_chosen_law_on_all_the_members_rows_after_pooling():
     rng = np.random.default_rng(0)
     x = rng.uniform(-2, 2, (300, 2))

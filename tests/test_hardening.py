@@ -37,7 +37,7 @@ FAST_TOY = ["algorithm.initial_exploration_steps=30", "overrides.num_steps=20", 
     ("torch_num_threads=0", "torch_num_threads must be an integer >= 1, got 0"),
     ("algorithm.normalize=true", "algorithm.normalize=true: SymbolicEnsemble standardises its inputs itself"),
     ("+dynamics_model.no_such_key=1", "unexpected keyword argument 'no_such_key'"),
-    ("dynamics_model.selection.rule=bogus", "Invalid value 'bogus', expected one of [one_se, best, bic, mdl]"),
+    ("dynamics_model.selection.rule=bogus", "Invalid value 'bogus', expected one of [one_se, paired_se, best, bic, mdl]"),
     ("dynamics_model=symbolicc", "Could not find 'dynamics_model/symbolicc'"),
     ("dynamics_model.budget.search_rows=1", "dynamics_model.budget.search_rows must be an integer >= 2 or null"),
 ])

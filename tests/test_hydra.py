@@ -147,7 +147,7 @@ def test_per_environment_settings_come_from_symbolic_overrides_and_the_command_l
 
 
 @pytest.mark.parametrize("override, problem", [
-    ("dynamics_model.selection.rule=bogus", "Invalid value 'bogus', expected one of [one_se, best, bic, mdl]"),
+    ("dynamics_model.selection.rule=bogus", "Invalid value 'bogus', expected one of [one_se, paired_se, best, bic, mdl]"),
     ("dynamics_model.budget.search_rowz=3", "dynamics_model.budget.search_rowz"),
     ("dynamics_model.backend.n_jobs=two", "Value 'two' of type 'str' could not be converted to Integer"),
 ])

@@ -1,4 +1,6 @@
 """The regressor adapters: what they learn, and the checks that fail a bad node before any fit."""
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -122,3 +124,23 @@ def test_model_selection_rules():
     assert select_from_front(front, "bic") == 1 and select_from_front(front, "mdl") == 0
     no_held_out = [FrontEntry(e.expression, e.size, criteria=e.criteria) for e in front]
     assert select_from_front(no_held_out, "one_se") == 1  # falls back to BIC
+
+
+def test_paired_se_cancels_rows_that_every_candidate_misses_alike():
+    # A joint limit: at 7 of 40 held-out rows the state stops, which neither candidate models. The law
+    # without the x term misses it everywhere else, which the limit's rows hide from one_se's standard
+    # error and not from the row-by-row difference.
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, 40)
+    rail = np.abs(x) > 0.9
+    target = np.where(rail, 0.0, 1.0 + 0.1 * x)
+    laws = {3: np.ones_like(x), 7: 1.0 + 0.1 * x}  # size -> prediction
+    errors = np.stack([(laws[k] - target) ** 2 for k in laws])
+    front = [FrontEntry.scored(Expression.constant(float(k), 1), k, row) for k, row in zip(laws, errors)]
+    assert rail.sum() >= 3 and front[0].error > front[1].error
+    assert select_from_front(front, "one_se") == 0  # the limit's rows make the SE wider than the term
+    assert select_from_front(front, "paired_se", errors) == 1
+    assert select_from_front(front, "paired_se") == 0  # without the rows it is one_se
+    assert select_from_front(front[:1] + [_entry(9, math.inf)], "paired_se", np.stack([errors[0], np.full(40, np.inf)])) == 0
+    with pytest.raises(ValueError, match="3 rows of errors for 2 candidates"):
+        select_from_front(front, "paired_se", np.concatenate([errors, errors[:1]]))

@@ -408,7 +408,7 @@ def test_non_finite_predictions_are_guarded_and_counted(trained):
     ({"evaluator": {"output_clip_margin": 0}}, r"evaluator.output_clip_margin must be a number > 0"),
     ({"evaluator": {"threads": 0}}, r"evaluator.threads must be an integer >= 1"),
     ({"budget": {"fit_time_limit": -1}}, r"budget.fit_time_limit must be a number > 0 or null"),
-    ({"selection": {"rule": "bogus"}}, r"selection.*bogus.*one_se, best, bic, mdl"),
+    ({"selection": {"rule": "bogus"}}, r"selection.*bogus.*one_se, paired_se, best, bic, mdl"),
     ({"budget": {"search_rowz": 3}}, r"budget.*search_rowz"),
 ])
 def test_bad_configuration_is_explained(kwargs, message):

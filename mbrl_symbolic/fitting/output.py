@@ -243,7 +243,12 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
             low, high = check.min(axis=0), check.max(axis=0)
             box = (low - settings.pole_margin * (high - low), high + settings.pole_margin * (high - low))
             candidates = [e for e in front if not has_pole(e.expression, box, random_state)] or front
-        expr = candidates[select_from_front(candidates, settings.selection)].expression
+        errors = None
+        if settings.selection == "paired_se" and val is not None:  # the rule compares them row by row
+            errors = np.stack([(_values(e.expression, val[0]) - val[1]) ** 2 for e in candidates])
+            errors = np.where(np.isfinite(errors), errors, np.inf)
+            candidates = [FrontEntry.scored(e.expression, e.size, row, e.criteria) for e, row in zip(candidates, errors)]
+        expr = candidates[select_from_front(candidates, settings.selection, errors)].expression
     else:
         expr = raw(fitted_expression(estimator))
         front = [FrontEntry(expr, size(expr))]

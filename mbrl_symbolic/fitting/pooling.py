@@ -53,17 +53,21 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
         if len(t_val) < 3 or fit.reused:
             continue
         if id(x_val) not in scored:
-            scored[id(x_val)] = [FrontEntry.scored(e.expression, e.size, (_values(e.expression, x_val) - t_val) ** 2)
-                                 for e in pool]
-        candidates = scored[id(x_val)]
-        shown = sorted(candidates, key=lambda c: (c.size, c.error))
+            errors = np.stack([(_values(e.expression, x_val) - t_val) ** 2 for e in pool])
+            errors = np.where(np.isfinite(errors), errors, np.inf)
+            scored[id(x_val)] = ([FrontEntry.scored(e.expression, e.size, row) for e, row in zip(pool, errors)],
+                                 errors)
+        entries, errors = scored[id(x_val)]
+        shown = sorted(entries, key=lambda c: (c.size, c.error))
+        order = list(range(len(entries)))
         if settings.pole_margin is not None:
             rows = np.concatenate([own[m][0], x_val])
             low, high = rows.min(axis=0), rows.max(axis=0)
             box = (low - settings.pole_margin * (high - low), high + settings.pole_margin * (high - low))
-            candidates = [c for c in candidates if not has_pole(c.expression, box, seed)] or candidates
-        candidates.sort(key=lambda c: (c.size, c.error))
-        chosen = candidates[select_from_front(candidates, settings.selection)]
+            order = [i for i in order if not has_pole(entries[i].expression, box, seed)] or order
+        order.sort(key=lambda i: (entries[i].size, entries[i].error))
+        candidates = [entries[i] for i in order]
+        chosen = candidates[select_from_front(candidates, settings.selection, errors[order])]
         if fit.front and _key(chosen.expression) in {_key(e.expression) for e in fit.front}:
             continue  # its own candidate: the member's own choice on the same rows stands
         changed.append(m)
