@@ -36,8 +36,9 @@ class ModelState:
             does not refit).
         fronts: ``fronts[m][o]``, the candidates ``members[m][o]`` was chosen from (empty
             before the first round and for files of version 1).
-        errors: ``errors[m][o]``, the held-out mean squared error of ``members[m][o]`` (NaN:
-            unknown; empty before the first round and for files of version 1).
+        errors: ``errors[m][o]``, the held-out mean squared error of ``members[m][o]`` in the
+            round it was searched, which reuse compares against (NaN: unknown; empty before the
+            first round and for files of version 1).
         logvars: ``logvars[m][o]``, the log-variance expression of a probabilistic ensemble's
             noise model (empty for a deterministic one).
         support: the members' data support of the epistemic variance

@@ -145,10 +145,16 @@ class ReuseConfig:
 
     tolerance: Optional[float] = _doc(
         "Before searching, keep last round's law (constants refitted on the member's new rows) when its "
-        "held-out error is at most (1 + tolerance) x what it was. null: search every output every round.", 1.0)
+        "held-out error is at most (1 + tolerance) x what it was in the round it was searched. null: search every "
+        "output every round.", 1.0)
+    min_r2: Optional[float] = _doc(
+        "A law is kept only while its R2 on those held-out rows is at least this as well: below it the output "
+        "is searched again on the round's data, however little the law's error grew (a law that was poor when "
+        "it was found would otherwise be kept for good). null: no floor.")
 
     def __post_init__(self):
         _check("reuse.tolerance", self.tolerance)
+        check_number(f"{DYNAMICS_MODEL}.reuse.min_r2", self.min_r2, low=0, high=1, optional=True)
 
 
 @dataclass

@@ -107,6 +107,40 @@ def test_a_law_that_still_holds_is_kept_with_refitted_constants_and_not_searched
     assert CountingSINDy.fits == 4 + 2 and ens.fit_rounds == 3
 
 
+def test_a_kept_law_is_measured_against_its_error_when_searched_so_it_cannot_drift_round_by_round():
+    rng = np.random.default_rng(3)
+    law = Expression((("var", 0),), 2)  # no constants: its held-out error is the noise's variance
+
+    def members(noise_variance, n=3000):
+        x = rng.uniform(-1, 1, (n, 2))
+        y = x[:, :1] + np.sqrt(noise_variance) * rng.standard_normal((n, 1))
+        return [canonical_rows(x[i], y[i]) for i in rng.integers(0, n, (2, n))]
+
+    settings = FitSettings(omegaconf.OmegaConf.create(SEARCH), reuse_tolerance=1.0)
+    searched = [[0.01], [0.01]]  # its held-out error in the round it was searched
+    second = fit_round(members(0.015), settings, seed=0, round_index=1, previous=([[law], [law]], searched))
+    assert all(r[0] for r in second.reused), second.errors
+    assert second.errors == searched  # the reference the next round compares against, not 0.015
+    # 2.5x its error when searched: searched again, although within 2x of the 0.015 of the round before
+    third = fit_round(members(0.025), settings, seed=0, round_index=2, previous=(second.members, second.errors))
+    assert not any(r[0] for r in third.reused), third.errors
+
+
+def test_a_law_below_the_r2_floor_is_searched_again_however_little_its_error_grew():
+    rng = np.random.default_rng(4)
+    x = rng.uniform(-1, 1, (3000, 2))
+    y = x[:, :1] + np.sqrt(0.5) * rng.standard_normal((3000, 1))  # the law's held-out R2: about 0.4
+    data = [canonical_rows(x[i], y[i]) for i in rng.integers(0, 3000, (2, 3000))]
+    previous = ([[Expression((("var", 0),), 2)]] * 2, [[0.5], [0.5]])  # as poor when it was searched
+
+    def kept(min_r2):
+        settings = FitSettings(omegaconf.OmegaConf.create(SEARCH), reuse_tolerance=1.0, reuse_min_r2=min_r2)
+        return [r[0] for r in fit_round(data, settings, seed=0, round_index=1, previous=previous).reused]
+
+    assert kept(None) == [True, True] and kept(0.3) == [True, True]
+    assert kept(0.5) == [False, False]
+
+
 def test_refitting_constants_recovers_the_law_from_a_perturbed_expression():
     rng = np.random.default_rng(1)
     x = rng.uniform(-2, 2, (500, 2))

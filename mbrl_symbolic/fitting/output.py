@@ -7,7 +7,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, replace
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import omegaconf
@@ -55,7 +55,9 @@ class FitSettings:
             on all of them (:func:`refit_constants`). None: all rows.
         reuse_tolerance: the previous round's expression is kept, with constants refitted on the
             new rows, when its held-out error is at most ``1 + reuse_tolerance`` times the one it
-            had (see :func:`reuse`); None searches every output every round.
+            had in the round it was searched (see :func:`reuse`); None searches every output every
+            round.
+        reuse_min_r2: and only while its held-out R2 is at least this; None: no floor.
         known: per output, an expression the user gave (used instead of a search), or None.
         refit_known: whether a known expression's constants are refitted on each member's rows.
         seeds: per output, expressions the user suggests: their refitted forms join the
@@ -85,6 +87,7 @@ class FitSettings:
     pole_margin: Optional[float] = None
     search_rows: Optional[int] = None
     reuse_tolerance: Optional[float] = None
+    reuse_min_r2: Optional[float] = None
     known: Tuple[Optional[Expression], ...] = ()
     refit_known: bool = False
     seeds: Tuple[Tuple[Expression, ...], ...] = ()
@@ -105,13 +108,15 @@ class OutputFit:
     its noise model (None for a deterministic model; the round fits it, :func:`fit_noise_model`),
     and the chosen law's mean squared errors, before any refit on the held-out rows, on unseen
     rows among the fitted ones (``inside``) and on the rows beyond them (``beyond``, NaN unless
-    the shell was held out)."""
+    the shell was held out). A kept law's ``reference`` is the held-out error it had in the round
+    it was searched, which the next round's :func:`reuse` compares against."""
 
     expression: Expression
     front: List[FrontEntry]
     error: float
     time_bound: bool = False
     reused: bool = False
+    reference: float = math.nan
     seconds: float = 0.0
     logvar: Optional[Expression] = None
     inside: float = math.nan
@@ -188,7 +193,7 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
         return OutputFit(expr, [FrontEntry(expr, size(expr), mse(expr, held_out))], mse(expr, held_out),
                          seconds=time.perf_counter() - begin)
     if previous is not None and settings.reuse_tolerance is not None and held_out is not None:
-        kept = reuse(previous[0], previous[1], x, t, held_out, settings.reuse_tolerance)
+        kept = reuse(previous[0], previous[1], x, t, held_out, settings.reuse_tolerance, settings.reuse_min_r2)
         if kept is not None:
             kept.seconds = time.perf_counter() - begin
             return kept
@@ -245,8 +250,7 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
             candidates = [e for e in front if not has_pole(e.expression, box, random_state)] or front
         errors = None
         if settings.selection == "paired_se" and val is not None:  # the rule compares them row by row
-            errors = np.stack([(_values(e.expression, val[0]) - val[1]) ** 2 for e in candidates])
-            errors = np.where(np.isfinite(errors), errors, np.inf)
+            errors = squared_errors(candidates, val)
             candidates = [FrontEntry.scored(e.expression, e.size, row, e.criteria) for e, row in zip(candidates, errors)]
         expr = candidates[select_from_front(candidates, settings.selection, errors)].expression
     else:
@@ -264,17 +268,24 @@ def with_refit(front: List[FrontEntry], chosen: Expression, refitted: Expression
     return [replace(e, expression=refitted) if e.expression == chosen else e for e in front]
 
 
-def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out: Rows, tolerance: float
-          ) -> Optional[OutputFit]:
+def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out: Rows, tolerance: float,
+          min_r2: Optional[float] = None) -> Optional[OutputFit]:
     """The previous round's ``expr``, constants refitted on ``x``, ``t``, if its error on the new
-    held-out rows is at most ``(1 + tolerance)`` times ``error`` (its held-out error of last round)
-    plus ``1e-12`` of the target's variance (an exact law's round-off); else None."""
+    held-out rows is at most ``(1 + tolerance)`` times ``error`` plus ``1e-12`` of the target's
+    variance (an exact law's round-off); else None. ``error`` is the law's held-out error in the
+    round it was searched, carried by every round that keeps it (``OutputFit.reference``): measured
+    against last round's error instead, a law could drift by ``(1 + tolerance)`` every round and be
+    kept for ever while each round's data move past it. With ``min_r2``, the new error must also be
+    at most ``1 - min_r2`` of the held-out targets' variance: the relative test alone keeps a law
+    that was poor when it was found for as long as it stays as poor."""
     if not len(held_out[1]) or not math.isfinite(error):
         return None
     refitted = refit_constants(expr, x, t)
     new_error = mse(refitted, held_out)
-    if new_error <= (1 + tolerance) * error + 1e-12 * float(np.var(t)):
-        return OutputFit(refitted, [FrontEntry(refitted, size(refitted), new_error)], new_error, reused=True)
+    floor = math.inf if min_r2 is None else (1 - min_r2) * float(np.var(held_out[1]))
+    if new_error <= (1 + tolerance) * error + 1e-12 * float(np.var(t)) and new_error <= floor:
+        return OutputFit(refitted, [FrontEntry(refitted, size(refitted), new_error)], new_error, reused=True,
+                         reference=error)
     return None
 
 
@@ -374,6 +385,13 @@ def _values(expr: Expression, rows: np.ndarray) -> np.ndarray:
     with torch.no_grad():
         return compile_expression(expr, 0)(torch.as_tensor(rows, dtype=torch.float64),
                                             torch.tensor(expr.constants, dtype=torch.float64)).numpy()
+
+
+def squared_errors(candidates: Sequence[FrontEntry], rows: Rows) -> np.ndarray:
+    """Each candidate's squared error on each of ``rows`` (x (N, D), t (N,)): (candidates, N), with
+    inf where a prediction is not finite, so that such a candidate is never the best."""
+    errors = np.stack([(_values(e.expression, rows[0]) - rows[1]) ** 2 for e in candidates])
+    return np.where(np.isfinite(errors), errors, np.inf)
 
 
 def _same_values(a: Expression, b: Expression, rows: np.ndarray) -> bool:

@@ -16,7 +16,7 @@ import numpy as np
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.front import FrontEntry, select_from_front
 
-from .output import FitSettings, OutputFit, Rows, _values, has_pole, mse
+from .output import FitSettings, OutputFit, Rows, has_pole, mse, squared_errors
 
 
 def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequence[Rows],
@@ -53,8 +53,7 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
         if len(t_val) < 3 or fit.reused:
             continue
         if id(x_val) not in scored:
-            errors = np.stack([(_values(e.expression, x_val) - t_val) ** 2 for e in pool])
-            errors = np.where(np.isfinite(errors), errors, np.inf)
+            errors = squared_errors(pool, (x_val, t_val))
             scored[id(x_val)] = ([FrontEntry.scored(e.expression, e.size, row) for e, row in zip(pool, errors)],
                                  errors)
         entries, errors = scored[id(x_val)]

@@ -45,7 +45,9 @@ class RoundResult:
         members: ``members[m][o]``, the expression of output ``o`` of member ``m``.
         fronts: ``fronts[m][o]``, the candidates that expression was chosen from, smallest first:
             each a :class:`FrontEntry` over the raw inputs, held-out errors in the target's units.
-        errors: ``errors[m][o]``, the expression's held-out mean squared error (NaN: unknown).
+        errors: ``errors[m][o]``, the expression's held-out mean squared error in the round it was
+            searched (a law kept by reuse carries it on; NaN: unknown): what the next round's reuse
+            compares against.
         reused: ``reused[m][o]``, whether the previous round's expression was kept.
         fit_seconds: ``fit_seconds[m][o]``, each fit's wall-clock seconds.
         logvars: ``logvars[m][o]``, the noise model's log-variance expression (empty for a
@@ -133,11 +135,11 @@ def fit_seed(seed: int, member: int, output: int, round_index: int) -> int:
     return int(np.random.SeedSequence([seed, member, output, round_index]).generate_state(1)[0])
 
 
-def keep(previous: Tuple[Expression, float], rows: Rows, inside: Rows, beyond: Rows, tolerance: float
-         ) -> Optional[OutputFit]:
+def keep(previous: Tuple[Expression, float], rows: Rows, inside: Rows, beyond: Rows, tolerance: float,
+         min_r2: Optional[float] = None) -> Optional[OutputFit]:
     """The previous round's law where :func:`~mbrl_symbolic.fitting.output.reuse` keeps it on the
     shell ``beyond`` the member's ``rows``, with its errors inside and beyond; else None."""
-    fit = reuse(previous[0], previous[1], rows[0], rows[1], beyond, tolerance)
+    fit = reuse(previous[0], previous[1], rows[0], rows[1], beyond, tolerance, min_r2)
     if fit is not None:
         fit.inside, fit.beyond = mse(fit.expression, inside), fit.error
     return fit
@@ -258,7 +260,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
             return fit_output(x, y[:, o], settings, fit_seed(seed, m, o, round_index), None, within, None, o, beyond)
         if before(m, o) is None or settings.reuse_tolerance is None:
             return None
-        return keep(before(m, o), (x, y[:, o]), within, beyond, settings.reuse_tolerance)
+        return keep(before(m, o), (x, y[:, o]), within, beyond, settings.reuse_tolerance, settings.reuse_min_r2)
 
     # The round's searches as (name, arguments once max_time is known); targets[i] is (member,
     # output) for a member's search and (-1, output) for a shared one.
@@ -361,7 +363,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
             for o in range(n_outputs)))
     return RoundResult(members=[[f.expression for f in row] for row in fits],
                        fronts=[[f.front for f in row] for row in fits],
-                       errors=[[f.error for f in row] for row in fits],
+                       errors=[[f.reference if f.reused else f.error for f in row] for row in fits],
                        reused=[[f.reused for f in row] for row in fits],
                        fit_seconds=[[f.seconds for f in row] for row in fits],
                        logvars=[[f.logvar for f in row] for row in fits] if settings.noise_model else [],

@@ -131,7 +131,7 @@ def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size:
         len(variables.observations) if observed else None, g.selection.pool,
         shared_searches(g, members, outputs), operator_sets(regressor, g), g.selection.pole_margin,
         g.budget.search_rows,
-        g.reuse.tolerance,
+        g.reuse.tolerance, g.reuse.min_r2,
         known=tuple(k[0] if k else None for k in known), refit_known=g.priors.known_mode == groups.KnownMode.refit,
         seeds=tuple(map(tuple, seeds)), multistep_horizon=g.multistep.horizon,
         multistep_iterations=g.multistep.iterations, delta=tuple(variables.delta), noise_model=noise,
