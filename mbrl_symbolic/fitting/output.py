@@ -276,14 +276,14 @@ def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out
     round it was searched, carried by every round that keeps it (``OutputFit.reference``): measured
     against last round's error instead, a law could drift by ``(1 + tolerance)`` every round and be
     kept for ever while each round's data move past it. With ``min_r2``, the new error must also be
-    at most ``1 - min_r2`` of the held-out targets' variance: the relative test alone keeps a law
-    that was poor when it was found for as long as it stays as poor."""
+    at most ``1 - min_r2`` of the held-out targets' variance (with the same round-off): the relative
+    test alone keeps a law that was poor when it was found for as long as it stays as poor."""
     if not len(held_out[1]) or not math.isfinite(error):
         return None
     refitted = refit_constants(expr, x, t)
     new_error = mse(refitted, held_out)
     floor = math.inf if min_r2 is None else (1 - min_r2) * float(np.var(held_out[1]))
-    if new_error <= (1 + tolerance) * error + 1e-12 * float(np.var(t)) and new_error <= floor:
+    if new_error <= min((1 + tolerance) * error, floor) + 1e-12 * float(np.var(t)):
         return OutputFit(refitted, [FrontEntry(refitted, size(refitted), new_error)], new_error, reused=True,
                          reference=error)
     return None
