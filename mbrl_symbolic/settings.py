@@ -108,7 +108,10 @@ class SelectionConfig:
         "one_se: the smallest candidate within one standard error of the lowest held-out error; paired_se: "
         "the smallest candidate whose row-by-row excess error over the lowest is within its own standard "
         "error (rows that every candidate misses alike, such as a joint limit, cancel); best: the lowest "
-        "held-out error; bic, mdl: the lowest criterion.", SelectionRule.one_se)
+        "held-out error; bic, mdl: the lowest criterion. paired_se by default (measured: InvertedPendulum's best "
+        "episodes 567, 1000, 344 against one_se's 208, 299, 344, the other measured systems unchanged; "
+        "docs/results.md section 15).",
+        SelectionRule.paired_se)
     holdout: Holdout = _doc(
         "shell: the rows whose observations lie farthest from the data's centre (shell_fraction of them) are "
         "held out of the search, which stops and chooses on them, so the chosen law must hold beyond the rows "
@@ -122,7 +125,7 @@ class SelectionConfig:
         "Operators (Operon symbols, comma-separated; e.g. fmin,fmax for joint limits, clips and contacts) "
         "that every other search of an output adds to regressor.allowed_symbols (odd members, or odd shared "
         "searches). The pooled choice on the held-out rows keeps a law with them only where it is the smallest "
-        "within the rule's reach (one_se: a standard error), so a kink in the data becomes part of the law while "
+        "within the rule's reach (a standard error), so a kink in the data becomes part of the law while "
         "smooth laws stay smooth; with one search per output, the regressor's own symbols only. null: every "
         "search uses allowed_symbols (the default: measured, fmin,fmax cost the toy's reward law in one seed "
         "of three).")

@@ -22,6 +22,8 @@ from mbrl_symbolic.regressors.operon import tree_expression
 UNARY = ["Abs", "Acos", "Asin", "Atan", "Cbrt", "Ceil", "Cos", "Cosh", "Exp", "Floor", "Log", "Logabs", "Log1p",
          "Sin", "Sinh", "Sqrt", "Sqrtabs", "Square", "Tan", "Tanh"]
 BINARY = ["Add", "Sub", "Mul", "Div", "Aq", "Pow", "Powabs", "Fmin", "Fmax"]
+# The plugin evaluates these with their argument clamped to [-1, 1], where Operon gives NaN.
+CLAMPED = {"Acos": np.arccos, "Asin": np.arcsin}
 
 
 def _evaluate(e: Expression, x: torch.Tensor) -> torch.Tensor:
@@ -32,7 +34,7 @@ def _operon_case(name: str, arity: int, weights=(1.0, 2.0, 0.5)):
     """An Operon tree ``name`` over the variables X1.. (postfix: first child just left of its parent)."""
     rng = np.random.default_rng(0)
     # float32-exact inputs in [-3, 3] and special points, where every operator is exercised
-    # inside and outside its real domain (log, sqrt, acos of negatives give NaN in both).
+    # inside and outside its real domain (log, sqrt of negatives give NaN in both; acos, asin: CLAMPED).
     X = np.concatenate([rng.uniform(-3, 3, (500, 3)), [[0.0, 1.0, -1.0], [0.5, -0.5, 2.0], [1e-3, 3.0, -3.0]]])
     X = X.astype(np.float32).astype(np.float64)
     ds = pyoperon.Dataset(np.asfortranarray(X))
@@ -57,6 +59,10 @@ def test_every_operon_operator_matches_operon_itself(name, arity):
     tree, variables, X, reference = _operon_case(name, arity)
     got = _evaluate(tree_expression(tree, variables, 3), torch.tensor(X)).numpy()
     assert np.isfinite(reference).sum() > len(X) // 5  # the case really exercises the operator
+    if name in CLAMPED:
+        outside = np.abs(X[:, 0]) > 1
+        assert outside.any() and np.isnan(reference[outside]).all()
+        reference = np.where(outside, CLAMPED[name](np.sign(X[:, 0])), reference)
     np.testing.assert_array_equal(np.isnan(got), np.isnan(reference))
     finite = np.isfinite(reference)
     np.testing.assert_allclose(got[finite], reference[finite], rtol=2e-5, atol=2e-5)
@@ -174,6 +180,26 @@ def test_the_compiled_path_equals_the_torch_path(trees, inputs, seed):
     assert compiled.build_seconds is not None  # the compiled library really ran
     torch.testing.assert_close(fast, reference, rtol=1e-6, atol=1e-9)
     assert int(guards[0].nonfinite_outputs) == int(guards[1].nonfinite_outputs)
+
+
+def test_acos_and_asin_hold_at_the_edge_of_their_domain_on_both_paths():
+    # theta^2 from an observed cos(theta), as Operon fits it: a weight a hair above 1 on the input.
+    # Unclamped, the law is NaN at cos(theta) = 1 (upright) and the guard would answer its fallback.
+    law = Expression((("mul",), ("acos",), ("mul",), ("const", 1.00002), ("var", 0),
+                      ("acos",), ("mul",), ("const", 1.00002), ("var", 0)), 3)
+    edge = Expression((("asin",), ("mul",), ("const", -1.00002), ("var", 1)), 3)
+    members = [[law, edge]] * 3
+    x = torch.tensor([[1.0, 1.0, 0.0], [-1.0, -1.0, 0.0], [0.5, 0.0, 0.0]], dtype=torch.float64)
+    expected = torch.tensor([[0.0, -np.pi / 2], [np.pi**2, np.pi / 2],
+                             [np.arccos(0.500010) ** 2, 0.0]], dtype=torch.float64)
+    for evaluator in (CompiledEvaluator(members), TracedEvaluator(members)):
+        guard = OutputGuard(2, 10.0)
+        guard.set_band(np.array([-20.0, -20.0]), np.array([20.0, 20.0]), np.array([7.0, 7.0]))
+        with torch.no_grad():
+            got = evaluator.routed([0], x, torch.tensor(evaluator.initial_constants, dtype=torch.float64),
+                                   torch.zeros(3, dtype=torch.int64), guard)
+        torch.testing.assert_close(got, expected, rtol=1e-9, atol=1e-12)
+        assert int(guard.nonfinite_outputs) == 0
 
 
 def test_the_compiled_path_serves_float32_and_leaves_gradients_to_torch():

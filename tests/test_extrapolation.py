@@ -42,21 +42,25 @@ def test_the_shell_chooses_the_law_that_holds_beyond_the_data_more_often_than_ou
     # x' = x + 0.0094 x^3 + noise on x in [-3, 3]; the candidates are SINDy's line and the law
     # (suggested as a seed). A line fitted on the whole range is within noise of the law on the
     # out-of-bag rows, which lie in that range; a line fitted inside |x| < 2.4 is not, beyond it.
+    # So one_se takes the line on out-of-bag rows. paired_se (the default) compares the two on the
+    # same rows, where the cubic's small gain is consistent, and takes the law there too.
     rng = np.random.default_rng(0)
     x = np.stack([rng.uniform(-3, 3, 2000), rng.uniform(-1, 1, 2000)], axis=1)
     y = (x[:, 0] + 0.0094 * x[:, 0] ** 3 + rng.normal(0, 0.2, 2000))[:, None]
     index = rng.integers(0, 2000, (7, 2000))
     laws = {}
-    for holdout in ("out_of_bag", "shell"):
+    for holdout, rule in (("out_of_bag", "one_se"), ("shell", "one_se"), ("out_of_bag", "paired_se")):
         model = SymbolicEnsemble(2, 1, "cpu", SINDY_LINEAR, ensemble_size=7,
                                  variables={"target_is_delta": False, "learned_rewards": False},
                                  priors={"seed_equations": {"obs_0": ["obs_0 + 0.0094*obs_0**3"]}},
-                                 selection={"holdout": holdout, "pool": False}, budget={"fit_time_limit": None})
+                                 selection={"holdout": holdout, "pool": False, "rule": rule},
+                                 budget={"fit_time_limit": None})
         model.fit(x[index], y[index])
-        laws[holdout] = sum("**3" in str(model.equations(m)[0].rhs) for m in range(7))
+        laws[holdout, rule] = sum("**3" in str(model.equations(m)[0].rhs) for m in range(7))
         held_out = model.equation_report()["members"][0]["held_out"]["obs_0'"]
         assert held_out["inside"] > 0 and (held_out["beyond"] is None) == (holdout == "out_of_bag")
-    assert laws["shell"] >= 5 and laws["out_of_bag"] <= 3, laws
+    assert laws["shell", "one_se"] >= 5 and laws["out_of_bag", "one_se"] <= 3, laws
+    assert laws["out_of_bag", "paired_se"] >= 5, laws
 
 
 def test_every_round_reports_errors_inside_and_beyond_the_fitted_rows(tmp_path, caplog):

@@ -36,7 +36,7 @@ from .traced import TracedEvaluator
 log = logging.getLogger(__name__)
 
 _C_UNARY = {
-    "neg": "(-{})", "abs": "fabs({})", "acos": "acos({})", "asin": "asin({})", "atan": "atan({})", "cbrt": "cbrt({})",
+    "neg": "(-{})", "abs": "fabs({})", "acos": "acos(unit({}))", "asin": "asin(unit({}))", "atan": "atan({})", "cbrt": "cbrt({})",
     "ceil": "ceil({})", "cos": "cos({})", "cosh": "cosh({})", "exp": "exp({})", "floor": "floor({})", "log": "log({})",
     "logabs": "log(fabs({}))", "log1p": "log1p({})", "sin": "sin({})", "sinh": "sinh({})", "sqrt": "sqrt({})",
     "sqrtabs": "sqrt(fabs({}))", "square": "sq({})", "tan": "tan({})", "tanh": "tanh({})",
@@ -52,6 +52,7 @@ _PRELUDE = """#include <math.h>
 #include <stdlib.h>
 static inline double sq(double a) { return a * a; }
 static inline double aq(double a, double b) { return a / sqrt(1.0 + b * b); }
+static inline double unit(double a) { return a < -1.0 ? -1.0 : (a > 1.0 ? 1.0 : a); }  /* NaN stays NaN */
 """
 # One function per row type T (of x and out). Rows are first put in order of their member (a
 # counting sort), so that each member's loop runs without a branch on the member.

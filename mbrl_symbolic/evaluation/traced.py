@@ -11,11 +11,14 @@ from .constants import constant_offsets
 
 Program = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
+# acos and asin take their argument clamped to [-1, 1] (here and in the compiled path): Operon fits
+# a law such as acos(1.00002*cos_theta) on rows inside the domain, and cosines and sines reach its
+# edge, where the unclamped law would be NaN and the guard would put its fallback in its place.
 TORCH_UNARY: Dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
     "neg": torch.neg,
     "abs": torch.abs,
-    "acos": torch.acos,
-    "asin": torch.asin,
+    "acos": lambda a: torch.acos(torch.clamp(a, -1.0, 1.0)),
+    "asin": lambda a: torch.asin(torch.clamp(a, -1.0, 1.0)),
     "atan": torch.atan,
     "cbrt": lambda a: torch.sign(a) * torch.abs(a).pow(1.0 / 3.0),
     "ceil": torch.ceil,
