@@ -129,15 +129,16 @@ def test_a_kept_law_is_measured_against_its_error_when_searched_so_it_cannot_dri
 def test_a_law_below_the_r2_floor_is_searched_again_however_little_its_error_grew():
     rng = np.random.default_rng(4)
     x = rng.uniform(-1, 1, (3000, 2))
-    y = x[:, :1] + np.sqrt(0.5) * rng.standard_normal((3000, 1))  # the law's held-out R2: about 0.4
+    # The law's held-out R2: about 0.25 on out-of-bag rows, 0.4 on the shell (x_0 farther out there).
+    y = x[:, :1] + rng.standard_normal((3000, 1))
     data = [canonical_rows(x[i], y[i]) for i in rng.integers(0, 3000, (2, 3000))]
-    previous = ([[Expression((("var", 0),), 2)]] * 2, [[0.5], [0.5]])  # as poor when it was searched
+    previous = ([[Expression((("var", 0),), 2)]] * 2, [[1.0], [1.0]])  # as poor when it was searched
 
     def kept(min_r2):
         settings = FitSettings(omegaconf.OmegaConf.create(SEARCH), reuse_tolerance=1.0, reuse_min_r2=min_r2)
         return [r[0] for r in fit_round(data, settings, seed=0, round_index=1, previous=previous).reused]
 
-    assert kept(None) == [True, True] and kept(0.3) == [True, True]
+    assert kept(None) == [True, True] and kept(0.15) == [True, True]
     assert kept(0.5) == [False, False]
 
 

@@ -14,6 +14,7 @@ import omegaconf
 import scipy.optimize
 import torch
 
+from mbrl_symbolic import settings as schema
 from mbrl_symbolic.algebra import simplified, size, terms, total
 from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression, ExpressionError
@@ -25,74 +26,69 @@ from .noise_model import fit_noise
 log = logging.getLogger(__name__)
 
 Rows = Tuple[np.ndarray, np.ndarray]
+_SELECTION, _BUDGET = schema.SelectionConfig(), schema.BudgetConfig()
+_REUSE, _MULTISTEP = schema.ReuseConfig(), schema.MultistepConfig()
 
 
 @dataclass(frozen=True)
 class FitSettings:
-    """How each output of a round is fitted.
+    """How each output of a round is fitted. A field that stands for a ``dynamics_model`` key
+    takes that key's default and meaning (:mod:`mbrl_symbolic.settings`, where each is defined
+    once), so a direct caller gets the shipped behaviour; the model fills every field in from its
+    config (:func:`mbrl_symbolic.models.settings.fit_settings`).
 
     Attributes:
         regressor: the regressor's Hydra node (see :mod:`mbrl_symbolic.regressors`).
-        selection: how one candidate is chosen (:func:`~mbrl_symbolic.front.select_from_front`).
-        holdout: ``out_of_bag`` or ``shell``: which rows each member's search is held out on
-            (:func:`~mbrl_symbolic.fitting.round.shell_split`).
-        shell_fraction: the shell's share of the distinct rows.
+        selection, holdout, shell_fraction, pool, pole_margin: ``selection.rule`` (a
+            :func:`~mbrl_symbolic.front.select_from_front` rule), ``selection.holdout``
+            (:func:`~mbrl_symbolic.fitting.round.shell_split`), ``selection.shell_fraction``,
+            ``selection.pool`` (:mod:`mbrl_symbolic.fitting.pooling`) and ``selection.pole_margin``
+            (:func:`has_pole`; None keeps every candidate).
         shell_inputs: the leading inputs (the observations) whose distance from the data's centre
             defines the shell; None: all inputs.
-        pool: each member then chooses among every member's candidates for the output
-            (:mod:`mbrl_symbolic.fitting.pooling`).
         shared_searches: with the shell held out, run this many searches per output on all
             members' rows together (less the shell) instead of one per member on its own, every
             member choosing among their candidates and refitting on its own rows; None: one
-            search per member.
+            search per member (``budget.max_searches`` sets it).
         operator_sets: per search, in turn (member ``m``'s, or shared search ``k``'s, is entry
             ``m`` or ``k`` modulo their number), the regressor's ``allowed_symbols``; None in it:
-            the regressor's own. Empty: every search uses the regressor's own.
-        pole_margin: candidates with a pole in the data's box widened by this fraction of its
-            width on each side are passed over (:func:`has_pole`); None keeps them.
-        search_rows: the search sees at most this many of the member's rows (and of its held-out
-            rows), drawn without replacement; the chosen expression's constants are then refitted
-            on all of them (:func:`refit_constants`). None: all rows.
-        reuse_tolerance: the previous round's expression is kept, with constants refitted on the
-            new rows, when its held-out error is at most ``1 + reuse_tolerance`` times the one it
-            had in the round it was searched (see :func:`reuse`); None searches every output every
-            round.
-        reuse_min_r2: and only while its held-out R2 is at least this; None: no floor.
+            the regressor's own. Empty: every search uses the regressor's own
+            (``selection.alternative_symbols`` sets it).
+        search_rows: ``budget.search_rows``: the chosen expression's constants are then refitted
+            on all rows (:func:`refit_constants`).
+        reuse_tolerance, reuse_min_r2: ``reuse.tolerance`` and ``reuse.min_r2`` (:func:`reuse`).
         known: per output, an expression the user gave (used instead of a search), or None.
         refit_known: whether a known expression's constants are refitted on each member's rows.
         seeds: per output, expressions the user suggests: their refitted forms join the
             search's candidates before one is chosen.
-        multistep_horizon: with more than 1, each member's constants are then fine-tuned on
-            open-loop rollouts of this many steps along its own rows
-            (:mod:`mbrl_symbolic.fitting.multistep`), and kept unless an output's out-of-bag
-            one-step error more than doubles.
-        multistep_iterations, multistep_windows: that fine-tuning's L-BFGS iterations and the
-            most rollout windows it uses, which bound its cost.
+        multistep_horizon, multistep_iterations: ``multistep.horizon`` and ``multistep.iterations``
+            (:mod:`mbrl_symbolic.fitting.multistep`).
+        multistep_windows: the most rollout windows that fine-tuning uses, which bounds its cost.
         delta: per observation output, whether it is a change of the observation (rollouts
             need it).
-        noise_model: ``constant``, ``heteroscedastic`` or ``auto`` to fit each output's
-            log-variance on the residuals (:mod:`mbrl_symbolic.fitting.noise_model`); None: a
-            deterministic model.
+        noise_model: ``noise.model``'s value: ``constant``, ``heteroscedastic`` or ``auto`` to fit
+            each output's log-variance on the residuals (:mod:`mbrl_symbolic.fitting.noise_model`);
+            None: a deterministic model.
         noise_regressor: the regressor of heteroscedastic noise models (a smaller budget).
     """
 
     regressor: omegaconf.DictConfig
-    selection: str = "one_se"
-    holdout: str = "out_of_bag"
-    shell_fraction: float = 0.2
+    selection: str = _SELECTION.rule.value
+    holdout: str = _SELECTION.holdout.value
+    shell_fraction: float = _SELECTION.shell_fraction
     shell_inputs: Optional[int] = None
-    pool: bool = False
+    pool: bool = _SELECTION.pool
     shared_searches: Optional[int] = None
     operator_sets: Tuple[Optional[str], ...] = ()
-    pole_margin: Optional[float] = None
-    search_rows: Optional[int] = None
-    reuse_tolerance: Optional[float] = None
-    reuse_min_r2: Optional[float] = None
+    pole_margin: Optional[float] = _SELECTION.pole_margin
+    search_rows: Optional[int] = _BUDGET.search_rows
+    reuse_tolerance: Optional[float] = _REUSE.tolerance
+    reuse_min_r2: Optional[float] = _REUSE.min_r2
     known: Tuple[Optional[Expression], ...] = ()
     refit_known: bool = False
     seeds: Tuple[Tuple[Expression, ...], ...] = ()
-    multistep_horizon: int = 1
-    multistep_iterations: int = 50
+    multistep_horizon: int = _MULTISTEP.horizon
+    multistep_iterations: int = _MULTISTEP.iterations
     multistep_windows: int = 256
     delta: Tuple[bool, ...] = ()
     noise_model: Optional[str] = None
@@ -155,7 +151,8 @@ def fit_noise_model(expr: Expression, rows: Rows, own: Rows, settings: FitSettin
         rows = own
         residuals = rows[1] - _values(expr, rows[0])
         finite = np.isfinite(residuals)
-    noise_settings = FitSettings(settings.noise_regressor or settings.regressor, settings.selection)
+    # The round's search settings, less the mean's own priors (they name the mean's outputs).
+    noise_settings = replace(settings, regressor=settings.noise_regressor or settings.regressor, known=(), seeds=())
 
     def search(xa: np.ndarray, za: np.ndarray, val: Rows) -> Expression:
         return fit_mean(xa, za, noise_settings, random_state, max_time, val).expression
