@@ -42,17 +42,22 @@ def test_poles_sweeps_environments_and_operator_sets_resumes_and_aggregates(tmp_
     assert (tmp_path / "all" / "poles_summary.md").read_text().splitlines() == summary
 
 
-
-def test_joint_limit_lists_episode_ends_and_scores_both_operator_sets(tmp_path):
-    # A stock PETS run's folder is the input: its replay buffer holds short random episodes
+@pytest.fixture(scope="module")
+def inv_pendulum_run(tmp_path_factory):
+    """A tiny stock PETS run's folder: its replay buffer holds short random episodes, and the model of
+    its last round is saved there."""
+    root = tmp_path_factory.mktemp("pets")
     pets = subprocess.run(
-        [sys.executable, "-m", "mbrl_symbolic", f"root_dir={tmp_path}", "device=cpu", "overrides=pets_inv_pendulum",
+        [sys.executable, "-m", "mbrl_symbolic", f"root_dir={root}", "device=cpu", "overrides=pets_inv_pendulum",
          "algorithm.initial_exploration_steps=40", "+algorithm.dataset_size=100", "overrides.num_steps=2",
          "overrides.planning_horizon=3",
-         *TINY, *TINY_CEM], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+         *TINY, *TINY_CEM], cwd=root, capture_output=True, text=True, timeout=300)
     assert pets.returncode == 0, pets.stdout[-3000:] + pets.stderr[-3000:]
-    run_dir = next(tmp_path.rglob("replay_buffer.npz")).parent
-    run_script("joint_limit.py", ["--run-dir", str(run_dir), "--n-test", "20", "--out", str(tmp_path / "out"),
+    return next(root.rglob("replay_buffer.npz")).parent
+
+
+def test_joint_limit_lists_episode_ends_and_scores_both_operator_sets(tmp_path, inv_pendulum_run):
+    run_script("joint_limit.py", ["--run-dir", str(inv_pendulum_run), "--n-test", "20", "--out", str(tmp_path / "out"),
                                   "--overrides", *TINY], tmp_path)
     ends = rows(tmp_path / "out" / "joint_limit_ends.csv")
     assert ends and all(abs(float(r["theta"])) > 0.2 for r in ends)  # random episodes end by the pole's angle
@@ -60,6 +65,33 @@ def test_joint_limit_lists_episode_ends_and_scores_both_operator_sets(tmp_path):
     assert len(table) == 2 * 5 * 4  # operator sets x cart-position bands x observations
     assert {r["symbols"] for r in table} == {"default", "default+fmin,fmax"}
     assert all(0 <= float(r["nmse"]) < np.inf for r in table)
+
+
+def test_step_response_rolls_each_elite_and_the_env_from_the_same_state(tmp_path, inv_pendulum_run):
+    run_script("step_response.py", ["--run-dir", str(inv_pendulum_run), "--steps", "30", "--out", str(tmp_path)],
+               tmp_path)
+    table = rows(tmp_path / "step_response.csv")
+    # One action dimension: zero and its two bounds; no action twice.
+    assert sorted({r["action"] for r in table}) == ["all high", "all low", "zero"]
+    for action in ("zero", "all high", "all low"):
+        by_source = {}
+        for r in table:
+            if r["action"] == action:
+                by_source.setdefault(r["source"], []).append(r)
+        assert len(by_source) == 1 + 5  # the env and the 5 elites
+        starts = {tuple(r[f"obs_{d}"] for d in range(4)) for run in by_source.values() for r in run[:1]}
+        assert len(starts) == 1
+        env = by_source.pop("env")
+        # InvertedPendulum pays 1 per step; full force tips the pole past 0.2 rad well within 30 steps.
+        assert all(float(r["reward"]) == 1.0 for r in env[1:])
+        if action != "zero":
+            assert len(env) < 31
+        for member in by_source.values():
+            assert len(member) == 31
+            running = [r["running"] == "True" for r in member]
+            assert running == sorted(running, reverse=True)  # once ended, a member stays ended
+            assert all(float(r["reward"]) == 0.0 for r, on in zip(member[1:], running[1:]) if not on)
+    assert "furthest observation" in (tmp_path / "step_response_summary.md").read_text()
 
 
 def test_joblib_sweep_then_aggregate(tmp_path):

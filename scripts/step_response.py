@@ -1,0 +1,139 @@
+"""A saved model's step response: what the planner believes about a sustained action.
+
+Input: the run folder of a stock PETS run (`mbrl-symbolic ...`; `pets.train` saves the model there at
+every training round). From the env's reset state, each elite of the saved model is rolled out
+open-loop under a constant action for `--steps` steps (each member from its own predicted state,
+rewards counted until it predicts termination, as MBRL-lib's `ModelEnv` counts them), and the env
+itself runs under the same action. The actions: zero, the action box's high and low corners, and
+each action dimension alone at its bound. A model the planner can exploit shows here as a return it
+predicts but the env does not give, or a termination it does not foresee.
+
+Writes `<out>/step_response.csv` (per action, source and step: the observation, the reward, whether
+still running) and `<out>/step_response_summary.md` (per action: steps run and return, the env's and
+the elites'; and the observation furthest from the env's at the env's last step, in standard deviations
+of that observation in the run's replay buffer).
+
+    .venv/bin/python scripts/step_response.py --run-dir exp/hop/pets/default/gym___Hopper-v4/<date>/<time>
+"""
+import argparse
+import csv
+import pathlib
+from typing import Dict
+
+import numpy as np
+import omegaconf
+import torch
+
+import _common
+from mbrl_symbolic.envs import make_env
+
+
+def parse_args() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--run-dir", type=pathlib.Path, required=True,
+                        help="a PETS run folder (with .hydra/config.yaml, the model file and replay_buffer.npz)")
+    parser.add_argument("--steps", type=int, default=None, help="steps per rollout (default: the run's planning horizon)")
+    parser.add_argument("--seed", type=int, default=0, help="seeds the env's reset state")
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/step_response"))
+    return parser.parse_args()
+
+
+def constant_actions(space) -> Dict[str, np.ndarray]:
+    zero = np.zeros(space.shape, dtype=space.dtype)
+    actions = {"zero": zero, "all high": space.high.copy(), "all low": space.low.copy()}
+    for d in range(space.shape[0]):
+        for label, bound in (("high", space.high), ("low", space.low)):
+            action = zero.copy()
+            action[d] = bound[d]
+            if not any(np.array_equal(action, a) for a in actions.values()):  # one action dimension: a corner
+                actions[f"act_{d} {label}"] = action
+    return actions
+
+
+def env_response(env, action: np.ndarray, steps: int, seed: int):
+    """(T + 1, obs) states and (T,) rewards of the env under ``action``, T <= steps (it may end)."""
+    obs, _ = env.reset(seed=seed)
+    states, rewards = [obs], []
+    for _ in range(steps):
+        obs, reward, terminated, truncated, _ = env.step(action)
+        states.append(obs)
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    return np.array(states, dtype=np.float64), np.array(rewards, dtype=np.float64)
+
+
+def model_response(model, term_fn, reward_fn, start: np.ndarray, action: np.ndarray, steps: int):
+    """(E, steps + 1, obs) states, (E, steps) rewards (0 once a member predicts termination) and
+    (E,) steps each member runs, for every elite of ``model`` (MBRL-lib's wrapper)."""
+    ens, n_obs = model.model, start.shape[0]
+    members = list(ens.elite_models)
+    obs = np.repeat(start[None].astype(np.float64), len(members), axis=0)
+    act = np.repeat(action[None], len(members), axis=0)
+    delta = [d for d in range(n_obs) if d not in set(model.no_delta_list)] if model.target_is_delta else []
+    states, rewards = [obs], []
+    running, ran = np.ones(len(members), dtype=bool), np.full(len(members), steps)
+    for t in range(steps):
+        x = _common.model_inputs(model, obs, act)
+        # One row per elite on its own member: an (E, 1, D) batch gives member m the row x[m].
+        batch = torch.zeros((ens.num_members, 1, x.shape[-1]), dtype=x.dtype)
+        batch[members, 0] = x
+        with torch.no_grad():
+            out = ens.forward(batch, use_propagation=False)[0][members, 0].double().numpy()
+        nxt = out[:, :n_obs].copy()
+        nxt[:, delta] += obs[:, delta]
+        act_t, nxt_t = torch.as_tensor(act), torch.as_tensor(nxt, dtype=torch.float32)
+        reward = out[:, n_obs] if model.learned_rewards else reward_fn(act_t, nxt_t).squeeze(-1).double().numpy()
+        ended = term_fn(act_t, nxt_t).squeeze(-1).numpy().astype(bool)
+        rewards.append(np.where(running, reward, 0.0))
+        ran[running & ended] = t + 1
+        running &= ~ended
+        obs = nxt
+        states.append(obs)
+    return np.stack(states, axis=1), np.stack(rewards, axis=1), ran
+
+
+def main() -> None:
+    args = parse_args()
+    torch.set_num_threads(1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    cfg = omegaconf.OmegaConf.load(args.run_dir / ".hydra" / "config.yaml")
+    steps = args.steps or int(cfg.overrides.planning_horizon)
+    env, term_fn, reward_fn = make_env(cfg)
+    model = _common.build_model(cfg, env)
+    model.model.load(args.run_dir)
+    scale = np.load(args.run_dir / "replay_buffer.npz")["obs"].std(axis=0).clip(1e-12)
+    names = [f"obs_{d}" for d in range(scale.shape[0])]
+    members = list(model.model.elite_models)
+
+    rows, table = [], []
+    for label, action in constant_actions(env.action_space).items():
+        env_states, env_rewards = env_response(env, action, steps, args.seed)
+        states, rewards, ran = model_response(model, term_fn, reward_fn, env_states[0], action, steps)
+        for t, state in enumerate(env_states):
+            rows.append([label, "env", t, *state, env_rewards[t - 1] if t else "", True])
+        for i, m in enumerate(members):
+            for t in range(steps + 1):
+                rows.append([label, f"member {m}", t, *states[i, t], rewards[i, t - 1] if t else "", t <= ran[i]])
+        last = len(env_rewards)
+        gap = np.abs(np.median(states[:, last], axis=0) - env_states[last]) / scale
+        worst = int(np.argmax(gap))
+        returns = rewards.sum(axis=1)
+        table.append([label, last, f"{env_rewards.sum():.2f}", " ".join(str(int(r)) for r in ran),
+                      f"{np.median(returns):.2f} [{returns.min():.2f}, {returns.max():.2f}]",
+                      f"{names[worst]}: {env_states[last, worst]:.3g} against {states[:, last, worst].min():.3g} "
+                      f"to {states[:, last, worst].max():.3g} ({gap[worst]:.1f} sd)"])
+        print(" | ".join(str(c) for c in table[-1]))
+
+    with open(args.out / "step_response.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["action", "source", "step", *names, "reward", "running"])
+        writer.writerows(rows)
+    header = ["action", "env: steps", "env: return", f"elites {members}: steps", "elites: return, median [range]",
+              "furthest observation at the env's last step"]
+    (args.out / "step_response_summary.md").write_text(_common.markdown_table(header, table))
+    print(f"wrote {args.out}/step_response.csv and step_response_summary.md")
+
+
+if __name__ == "__main__":
+    main()
