@@ -110,8 +110,9 @@ class SelectionConfig:
         "error (rows that every candidate misses alike, such as a joint limit, cancel); best: the lowest "
         "held-out error; bic, mdl: the lowest criterion. paired_se by default (measured: InvertedPendulum's best "
         "episodes 567, 1000, 344 against one_se's 208, 299, 344; CartPole, the toy, noisy CartPole and textbook "
-        "systems unchanged; worse than one_se in the seed-0 PETS runs of HalfCheetah and Hopper, mixed in Hopper's "
-        "seed 1: docs/results.md sections 15 and 16).",
+        "systems unchanged; worse than one_se in the first hour of PETS on HalfCheetah, seeds 0 and 1, and Hopper, "
+        "seeds 0 and 2 (mixed in seed 1), where both rules' laws mislead the planner: docs/results.md sections "
+        "15-17).",
         SelectionRule.paired_se)
     holdout: Holdout = _doc(
         "shell: the rows whose observations lie farthest from the data's centre (shell_fraction of them) are "

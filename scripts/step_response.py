@@ -1,7 +1,7 @@
 """A saved model's step response: what the planner believes about a sustained action.
 
-Input: the run folder of a stock PETS run (`mbrl-symbolic ...`; `pets.train` saves the model there at
-every training round). From the env's reset state, each elite of the saved model is rolled out
+Input: the run folder of a stock PETS run of the symbolic model (`mbrl-symbolic ...`; `pets.train` saves
+the model there at every training round). From the env's reset state, each elite of the saved model is rolled out
 open-loop under a constant action for `--steps` steps (each member from its own predicted state,
 rewards counted until it predicts termination, as MBRL-lib's `ModelEnv` counts them), and the env
 itself runs under the same action. The actions: zero, the action box's high and low corners, and
@@ -39,6 +39,7 @@ def parse_args() -> argparse.Namespace:
 
 
 def constant_actions(space) -> Dict[str, np.ndarray]:
+    """Zero, the box's high and low corners, and each dimension alone at its bounds, by name."""
     zero = np.zeros(space.shape, dtype=space.dtype)
     actions = {"zero": zero, "all high": space.high.copy(), "all low": space.low.copy()}
     for d in range(space.shape[0]):
@@ -98,6 +99,10 @@ def main() -> None:
     torch.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
     cfg = omegaconf.OmegaConf.load(args.run_dir / ".hydra" / "config.yaml")
+    target = str(cfg.dynamics_model.get("_target_", ""))
+    if not target.startswith("mbrl_symbolic."):
+        raise SystemExit(f"{args.run_dir}: its dynamics model is {target or 'unknown'}; this script reads the "
+                         "symbolic model's file (a run with dynamics_model=symbolic or symbolic_gaussian).")
     steps = args.steps or int(cfg.overrides.planning_horizon)
     env, term_fn, reward_fn = make_env(cfg)
     model = _common.build_model(cfg, env)
