@@ -89,10 +89,11 @@ class BudgetConfig:
     max_searches: Optional[int] = _doc(
         "The most searches one round runs. Where one per member and output would be more, the members share "
         "them: each output gets max(1, max_searches // outputs) searches on all members' rows together (less the "
-        "held-out shell), and every member chooses among their candidates on the shell and refits the law's "
-        "constants on its own rows, so a round's cost stops growing with the ensemble (needs "
-        "selection.holdout=shell and selection.pool=true). The default keeps a round of the default regressor "
-        "near a minute on 2 cores. null: one search per member and output.", 18)
+        "held-out shell), and at least one per operator set of selection.alternative_symbols; every member "
+        "chooses among their candidates on the shell and refits the law's constants on its own rows, so a "
+        "round's cost stops growing with the ensemble (needs selection.holdout=shell and selection.pool=true). "
+        "The default gives HalfCheetah-v4's 18 outputs one search each (a round at 1,000 rows: 117-166 s on 2 "
+        "cores, docs/bench.md). null: one search per member and output.", 18)
 
     def __post_init__(self):
         _check("budget.fit_time_limit", self.fit_time_limit, strict=True)
@@ -128,7 +129,7 @@ class SelectionConfig:
         "that every other search of an output adds to regressor.allowed_symbols (odd members, or odd shared "
         "searches). The pooled choice on the held-out rows keeps a law with them only where it is the smallest "
         "within the rule's reach (a standard error), so a kink in the data becomes part of the law while "
-        "smooth laws stay smooth; with one search per output, the regressor's own symbols only. null: every "
+        "smooth laws stay smooth (budget.max_searches gives each operator set a search). null: every "
         "search uses allowed_symbols (the default: measured, fmin,fmax cost the toy's reward law in one seed "
         "of three).")
     shell_fraction: float = _doc(

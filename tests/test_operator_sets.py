@@ -61,3 +61,16 @@ def test_a_regressor_without_operator_sets_reports_that_they_are_not_applied(cap
     assert model.settings.operator_sets == ()
     assert "selection.alternative_symbols=fmin,fmax is not applied: mbrl_symbolic.regressors.SINDyRegressor has " \
            "no allowed_symbols" in caplog.text
+
+
+def test_a_search_cap_of_one_search_per_output_still_searches_each_operator_set(caplog):
+    # 7 members x 5 outputs under a cap of 5 would leave one search per output: the regressor's symbols.
+    hinges = {"alternative_symbols": "fmin,fmax"}
+    with caplog.at_level("WARNING"):
+        model = SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 5},
+                                 selection=hinges)
+    assert model.settings.shared_searches == 2
+    assert "gives 1 search(es) per output, fewer than the 2 operator sets of selection.alternative_symbols=" \
+           "fmin,fmax: searching 2 per output (10 a round)" in caplog.text
+    assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 5}
+                            ).settings.shared_searches == 1  # without the alternation the cap holds

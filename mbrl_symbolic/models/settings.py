@@ -124,12 +124,13 @@ def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size:
     known: List[List[Expression]] = target_expressions(
         "priors.known_equations", {k: [v] for k, v in (g.priors.known_equations or {}).items()}, variables, in_size)
     seeds = target_expressions("priors.seed_equations", g.priors.seed_equations or {}, variables, in_size)
+    symbol_sets = operator_sets(regressor, g)
     noise = None if g.noise.model is None else g.noise.model.value
     observed = variables.inputs[:len(variables.observations)] == variables.observations
     return FitSettings(
         regressor, g.selection.rule.value, g.selection.holdout.value, g.selection.shell_fraction,
         len(variables.observations) if observed else None, g.selection.pool,
-        shared_searches(g, members, outputs), operator_sets(regressor, g), g.selection.pole_margin,
+        shared_searches(g, members, outputs, len(symbol_sets)), symbol_sets, g.selection.pole_margin,
         g.budget.search_rows,
         g.reuse.tolerance, g.reuse.min_r2,
         known=tuple(k[0] if k else None for k in known), refit_known=g.priors.known_mode == groups.KnownMode.refit,
@@ -138,9 +139,11 @@ def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size:
         noise_regressor=None if noise is None else _smaller(regressor))
 
 
-def shared_searches(g: groups.Groups, members: int, outputs: int) -> Optional[int]:
+def shared_searches(g: groups.Groups, members: int, outputs: int, symbol_sets: int = 0) -> Optional[int]:
     """The searches per output that ``budget.max_searches`` gives each round, or None where the
-    members search their own rows (the cap does not bind, or the selection cannot share)."""
+    members search their own rows (the cap does not bind, or the selection cannot share); at least
+    one per operator set (``symbol_sets`` of :func:`operator_sets`), so that
+    ``selection.alternative_symbols`` is searched wherever it is set."""
     cap = g.budget.max_searches
     if cap is None or members * outputs <= cap:
         return None
@@ -151,6 +154,14 @@ def shared_searches(g: groups.Groups, members: int, outputs: int) -> Optional[in
                     cap, members, outputs)
         return None
     per_output = max(1, cap // outputs)
+    if per_output < symbol_sets:
+        # With one search per output the alternation would search the regressor's symbols only, and the
+        # user's alternative_symbols would be dropped without a word.
+        log.warning("dynamics_model.budget.max_searches=%d gives %d search(es) per output, fewer than the %d "
+                    "operator sets of selection.alternative_symbols=%s: searching %d per output (%d a round); "
+                    "set selection.alternative_symbols=null to keep to the cap", cap, per_output, symbol_sets,
+                    g.selection.alternative_symbols, symbol_sets, symbol_sets * outputs)
+        per_output = symbol_sets
     log.info("budget.max_searches=%d: shared searches per output: %d (instead of one per member: %d members x %d "
              "outputs)", cap, per_output, members, outputs)
     return per_output
