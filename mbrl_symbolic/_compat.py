@@ -44,3 +44,19 @@ def check_stack() -> None:
             + ".\n"
             + FIX
         )
+
+
+def allow_mbrl_checkpoints() -> None:
+    """Lets ``torch.load`` read the model files MBRL-lib 0.2.0 writes, under torch >= 2.6.
+
+    ``GaussianMLP.save`` stores its elite indices as numpy integers (``ModelTrainer`` sets them
+    from ``np.argsort``), and torch's ``weights_only`` default refuses numpy scalars, so
+    ``GaussianMLP.load`` (and ``create_one_dim_tr_model(..., model_dir=...)``) fails on MBRL-lib's own
+    files. This adds to torch's allowlist only the numpy reconstructors of integer scalars: data, not code.
+    """
+    import numpy as np
+    import torch
+
+    integer_dtypes = [type(np.dtype(t)) for t in (np.int8, np.int16, np.int32, np.int64,
+                                                    np.uint8, np.uint16, np.uint32, np.uint64)]
+    torch.serialization.add_safe_globals([np._core.multiarray.scalar, np.dtype, *integer_dtypes])

@@ -6,9 +6,10 @@ while composing, against the structured configs of :mod:`mbrl_symbolic.settings`
 after) ends the run with exit status 2 and one message naming the key, before any environment
 step; any other error is a bug and keeps its traceback.
 """
-from mbrl_symbolic._compat import check_stack
+from mbrl_symbolic._compat import allow_mbrl_checkpoints, check_stack
 
 check_stack()  # before hydra and mbrl are imported: a broken stack gets one message naming the fix
+allow_mbrl_checkpoints()  # MLP runs reload MBRL-lib's own model files too
 
 import os  # noqa: E402
 import re  # noqa: E402

@@ -206,3 +206,18 @@ def test_mbpo_agent_instantiates():
     mbrl.planning.complete_agent_cfg(env, cfg.algorithm.agent)
     agent = hydra.utils.instantiate(cfg.algorithm.agent)
     assert agent.__class__.__name__ == "SAC"
+
+
+def test_an_mlp_run_s_saved_model_reloads_through_mbrl_lib(tmp_path):
+    # ModelTrainer stores the elites as numpy integers, which torch >= 2.6 refuses to unpickle by default.
+    cfg = mbrl_main_cfg("algorithm=pets", "overrides=pets_cartpole", "dynamics_model=gaussian_mlp_ensemble")
+    env, model, _ = build_pets_parts(cfg)
+    buffer = mbrl.util.common.create_replay_buffer(cfg, env.observation_space.shape, env.action_space.shape)
+    mbrl.util.common.rollout_agent_trajectories(env, 60, mbrl.planning.RandomAgent(env), {}, replay_buffer=buffer)
+    mbrl.util.common.train_model_and_save_model_and_data(
+        model, mbrl.models.ModelTrainer(model), cfg.overrides, buffer, work_dir=tmp_path)
+    reloaded = mbrl.util.common.create_one_dim_tr_model(
+        cfg, env.observation_space.shape, env.action_space.shape, model_dir=tmp_path)
+    assert reloaded.model.elite_models == list(model.model.elite_models)
+    saved = model.model.state_dict()
+    assert all(torch.equal(v, saved[k]) for k, v in reloaded.model.state_dict().items())
