@@ -74,6 +74,13 @@ def build_model(cfg: omegaconf.DictConfig, env: gym.Env) -> mbrl.models.OneDTran
     return mbrl.util.common.create_one_dim_tr_model(cfg, env.observation_space.shape, env.action_space.shape)
 
 
+def delta_dims(model: mbrl.models.OneDTransitionRewardModel, obs_size: int) -> List[int]:
+    """The observation dimensions ``model`` (MBRL-lib's wrapper) predicts as ``next_obs - obs``."""
+    if not model.target_is_delta:
+        return []
+    return [d for d in range(obs_size) if d not in set(model.no_delta_list)]
+
+
 def model_targets(model: mbrl.models.OneDTransitionRewardModel, batch: mbrl.types.TransitionBatch) -> np.ndarray:
     """What ``model`` (MBRL-lib's wrapper) learns for ``batch``: ``[delta_obs, reward?]``.
 
@@ -89,9 +96,8 @@ def model_targets(model: mbrl.models.OneDTransitionRewardModel, batch: mbrl.type
     """
     obs, _, next_obs, rewards, *_ = batch.astuple()
     target = np.asarray(next_obs, np.float64).copy()
-    if model.target_is_delta:
-        delta = [d for d in range(target.shape[-1]) if d not in set(model.no_delta_list)]
-        target[..., delta] -= np.asarray(obs, np.float64)[..., delta]
+    delta = delta_dims(model, target.shape[-1])
+    target[..., delta] -= np.asarray(obs, np.float64)[..., delta]
     if model.learned_rewards:
         target = np.concatenate([target, np.asarray(rewards, np.float64)[..., None]], axis=-1)
     return target

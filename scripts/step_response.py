@@ -71,7 +71,7 @@ def model_response(model, term_fn, reward_fn, start: np.ndarray, action: np.ndar
     members = list(ens.elite_models)
     obs = np.repeat(start[None].astype(np.float64), len(members), axis=0)
     act = np.repeat(action[None], len(members), axis=0)
-    delta = [d for d in range(n_obs) if d not in set(model.no_delta_list)] if model.target_is_delta else []
+    delta = _common.delta_dims(model, n_obs)
     states, rewards = [obs], []
     running, ran = np.ones(len(members), dtype=bool), np.full(len(members), steps)
     for t in range(steps):
