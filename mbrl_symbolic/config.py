@@ -48,6 +48,14 @@ def validate(cfg: omegaconf.DictConfig, env: gym.Env) -> None:
                 check_number(key, value, **bounds)
         except ConfigError as e:
             problems.append(str(e))
+    target = str(OmegaConf.select(cfg, "dynamics_model._target_", default=""))
+    lr = OmegaConf.select(cfg, "overrides.model_lr", default=None)
+    # MBRL-lib trains its own models with Adam at this rate; the symbolic model does not use it.
+    if lr is not None and not target.startswith("mbrl_symbolic.") and not (
+            isinstance(lr, (int, float)) and not isinstance(lr, bool) and 0 < lr < 1):
+        problems.append(f"overrides.model_lr={lr!r}: {target or 'the model'} trains with this learning rate, which "
+                        "must be a number in (0, 1). MBRL-lib 0.2.0's pets_inv_pendulum.yaml writes `00143`, which "
+                        "YAML reads as the octal integer 99, and the network diverges: pass overrides.model_lr=0.00143")
     members = OmegaConf.select(cfg, "dynamics_model.ensemble_size", default=None)
     elites = OmegaConf.select(cfg, "overrides.num_elites", default=None)
     if isinstance(members, int) and isinstance(elites, int) and elites > members:

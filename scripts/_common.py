@@ -26,8 +26,11 @@ import mbrl.types
 import mbrl.util.common
 import mbrl.util.replay_buffer
 
+from mbrl_symbolic._compat import allow_mbrl_checkpoints
 from mbrl_symbolic.config import register_resolvers
 from mbrl_symbolic.envs import make_env
+
+allow_mbrl_checkpoints()  # the scripts reload MBRL-lib's MLP files as the CLI does
 
 # Hydra's notes on version_base and MBRL-lib's `# @package _group_` headers would bury the output.
 warnings.filterwarnings("ignore", message=r"\s*version_base")

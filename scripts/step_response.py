@@ -1,7 +1,8 @@
 """A saved model's step response: what the planner believes about a sustained action.
 
-Input: the run folder of a stock PETS run of the symbolic model (`mbrl-symbolic ...`; `pets.train` saves
-the model there at every training round). From the env's reset state, each elite of the saved model is rolled out
+Input: the run folder of a stock PETS run (`mbrl-symbolic ...`; `pets.train` saves the model there at
+every training round) of the symbolic model or of MBRL-lib's MLP ensemble (`dynamics_model=gaussian_mlp_ensemble`),
+so the two models' beliefs can be set side by side. From the env's reset state, each elite of the saved model is rolled out
 open-loop under a constant action for `--steps` steps (each member from its own predicted state,
 rewards counted until it predicts termination, as MBRL-lib's `ModelEnv` counts them), and the env
 itself runs under the same action. The actions: zero, the action box's high and low corners, and
@@ -18,7 +19,7 @@ of that observation in the run's replay buffer).
 import argparse
 import csv
 import pathlib
-from typing import Dict
+from typing import Dict, List
 
 import numpy as np
 import omegaconf
@@ -64,11 +65,17 @@ def env_response(env, action: np.ndarray, steps: int, seed: int):
     return np.array(states, dtype=np.float64), np.array(rewards, dtype=np.float64)
 
 
+def _elites(ensemble) -> List[int]:
+    """The members the planner uses: the elites, or all of them where the ensemble has none set."""
+    elites = ensemble.elite_models
+    return list(range(ensemble.num_members)) if elites is None else [int(m) for m in elites]
+
+
 def model_response(model, term_fn, reward_fn, start: np.ndarray, action: np.ndarray, steps: int):
     """(E, steps + 1, obs) states, (E, steps) rewards (0 once a member predicts termination) and
     (E,) steps each member runs, for every elite of ``model`` (MBRL-lib's wrapper)."""
     ens, n_obs = model.model, start.shape[0]
-    members = list(ens.elite_models)
+    members = _elites(ens)
     obs = np.repeat(start[None].astype(np.float64), len(members), axis=0)
     act = np.repeat(action[None], len(members), axis=0)
     delta = _common.delta_dims(model, n_obs)
@@ -99,17 +106,13 @@ def main() -> None:
     torch.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
     cfg = omegaconf.OmegaConf.load(args.run_dir / ".hydra" / "config.yaml")
-    target = str(cfg.dynamics_model.get("_target_", ""))
-    if not target.startswith("mbrl_symbolic."):
-        raise SystemExit(f"{args.run_dir}: its dynamics model is {target or 'unknown'}; this script reads the "
-                         "symbolic model's file (a run with dynamics_model=symbolic or symbolic_gaussian).")
     steps = args.steps or int(cfg.overrides.planning_horizon)
     env, term_fn, reward_fn = make_env(cfg)
     model = _common.build_model(cfg, env)
-    model.model.load(args.run_dir)
+    model.load(args.run_dir)  # the wrapper's: the MLP's input normaliser too
     scale = np.load(args.run_dir / "replay_buffer.npz")["obs"].std(axis=0).clip(1e-12)
     names = [f"obs_{d}" for d in range(scale.shape[0])]
-    members = list(model.model.elite_models)
+    members = _elites(model.model)
 
     rows, table = [], []
     for label, action in constant_actions(env.action_space).items():

@@ -51,6 +51,20 @@ def test_bad_configuration_exits_with_one_clear_message(tmp_path, override, mess
     assert not list(tmp_path.rglob("replay_buffer.npz"))  # failed before collecting any data
 
 
+def test_mbrl_lib_s_octal_learning_rate_stops_an_mlp_run_not_a_symbolic_one(tmp_path):
+    # MBRL-lib 0.2.0's pets_inv_pendulum.yaml: `model_lr: 00143` is the integer 99, on which the MLP diverges.
+    inv_pendulum = ["overrides=pets_inv_pendulum", "algorithm.initial_exploration_steps=20", "overrides.num_steps=1",
+                    "overrides.cem_population_size=20", "overrides.cem_num_iters=1", "algorithm.num_particles=5",
+                    "overrides.planning_horizon=2", "overrides.num_epochs_train_model=1"]
+    out = run_cli([*inv_pendulum, "dynamics_model=gaussian_mlp_ensemble"], tmp_path)
+    text = out.stdout + out.stderr
+    assert out.returncode == 2 and "Traceback" not in text, text[-2000:]
+    assert "overrides.model_lr=99: mbrl.models.GaussianMLP trains with this learning rate" in text
+    assert "pass overrides.model_lr=0.00143" in text
+    symbolic = run_cli([*inv_pendulum, *TINY_OPERON_OVERRIDES], tmp_path)
+    assert symbolic.returncode == 0, (symbolic.stdout + symbolic.stderr)[-2000:]  # the symbolic model has no learning rate
+
+
 def test_a_bug_keeps_its_traceback(tmp_path):
     """Only configuration errors get the one-message exit; a bug inside a constructor is not one."""
     out = run_cli(["dynamics_model._target_=broken_targets.ModelWithABug", *FAST_TOY], tmp_path,

@@ -42,18 +42,27 @@ def test_poles_sweeps_environments_and_operator_sets_resumes_and_aggregates(tmp_
     assert (tmp_path / "all" / "poles_summary.md").read_text().splitlines() == summary
 
 
-@pytest.fixture(scope="module")
-def inv_pendulum_run(tmp_path_factory):
+def _inv_pendulum_pets(root, dynamics_model: str, *extra: str):
     """A tiny stock PETS run's folder: its replay buffer holds short random episodes, and the model of
     its last round is saved there."""
-    root = tmp_path_factory.mktemp("pets")
     pets = subprocess.run(
         [sys.executable, "-m", "mbrl_symbolic", f"root_dir={root}", "device=cpu", "overrides=pets_inv_pendulum",
-         "algorithm.initial_exploration_steps=40", "+algorithm.dataset_size=100", "overrides.num_steps=2",
-         "overrides.planning_horizon=3",
-         *TINY, *TINY_CEM], cwd=root, capture_output=True, text=True, timeout=300)
+         f"dynamics_model={dynamics_model}", "algorithm.initial_exploration_steps=40", "+algorithm.dataset_size=100",
+         "overrides.num_steps=2", "overrides.planning_horizon=3",
+         *TINY, *TINY_CEM, *extra], cwd=root, capture_output=True, text=True, timeout=300)
     assert pets.returncode == 0, pets.stdout[-3000:] + pets.stderr[-3000:]
     return next(root.rglob("replay_buffer.npz")).parent
+
+
+@pytest.fixture(scope="module")
+def inv_pendulum_run(tmp_path_factory):
+    return _inv_pendulum_pets(tmp_path_factory.mktemp("pets"), "symbolic")
+
+
+@pytest.fixture(scope="module")
+def inv_pendulum_mlp_run(tmp_path_factory):
+    # MBRL-lib's pets_inv_pendulum.yaml gives the MLP an octal learning rate (99); the CLI refuses it.
+    return _inv_pendulum_pets(tmp_path_factory.mktemp("pets_mlp"), "gaussian_mlp_ensemble", "overrides.model_lr=0.00143")
 
 
 def test_joint_limit_lists_episode_ends_and_scores_both_operator_sets(tmp_path, inv_pendulum_run):
@@ -67,9 +76,10 @@ def test_joint_limit_lists_episode_ends_and_scores_both_operator_sets(tmp_path, 
     assert all(0 <= float(r["nmse"]) < np.inf for r in table)
 
 
-def test_step_response_rolls_each_elite_and_the_env_from_the_same_state(tmp_path, inv_pendulum_run):
-    run_script("step_response.py", ["--run-dir", str(inv_pendulum_run), "--steps", "30", "--out", str(tmp_path)],
-               tmp_path)
+@pytest.mark.parametrize("run", ["inv_pendulum_run", "inv_pendulum_mlp_run"])
+def test_step_response_rolls_each_elite_and_the_env_from_the_same_state(tmp_path, run, request):
+    run_dir = request.getfixturevalue(run)
+    run_script("step_response.py", ["--run-dir", str(run_dir), "--steps", "30", "--out", str(tmp_path)], tmp_path)
     table = rows(tmp_path / "step_response.csv")
     # One action dimension: zero and its two bounds; no action twice.
     assert sorted({r["action"] for r in table}) == ["all high", "all low", "zero"]
