@@ -57,6 +57,8 @@ def allow_mbrl_checkpoints() -> None:
     import numpy as np
     import torch
 
+    if not hasattr(torch.serialization, "add_safe_globals"):  # torch < 2.4, whose torch.load reads them anyway
+        return
     integer_dtypes = [type(np.dtype(t)) for t in (np.int8, np.int16, np.int32, np.int64,
                                                     np.uint8, np.uint16, np.uint32, np.uint64)]
     torch.serialization.add_safe_globals([np._core.multiarray.scalar, np.dtype, *integer_dtypes])

@@ -139,7 +139,7 @@ def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size:
         noise_regressor=None if noise is None else _smaller(regressor))
 
 
-def shared_searches(g: groups.Groups, members: int, outputs: int, symbol_sets: int = 0) -> Optional[int]:
+def shared_searches(g: groups.Groups, members: int, outputs: int, symbol_sets: int) -> Optional[int]:
     """The searches per output that ``budget.max_searches`` gives each round, or None where the
     members search their own rows (the cap does not bind, or the selection cannot share); at least
     one per operator set (``symbol_sets`` of :func:`operator_sets`), so that
