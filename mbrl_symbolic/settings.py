@@ -131,7 +131,8 @@ class SelectionConfig:
         "within the rule's reach (a standard error), so a kink in the data becomes part of the law while "
         "smooth laws stay smooth (budget.max_searches gives each operator set a search). null: every "
         "search uses allowed_symbols (the default: measured, fmin,fmax cost the toy's reward law in one seed "
-        "of three).")
+        "of three; on Hopper-v4 with paired_se they raised the median episode in 2 of 2 seeds, 154 and 178 "
+        "against 51 and 81, with first rounds twice as long: docs/results.md section 18).")
     shell_fraction: float = _doc(
         "The fraction of the distinct rows that form the shell (with fewer than 3 such rows a round uses "
         "out_of_bag).", 0.2)
