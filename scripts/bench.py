@@ -8,7 +8,7 @@ model, `zero`, predicts no change at no cost: its planning time is CEM's own. Pa
 - `train`: one training round on n random-policy transitions, for each n of `--sizes`: wall time and
   per-dimension NMSE on `--n-test` held-out random-policy transitions;
 - `plan`: wall time of one `TrajectoryOptimizerAgent.act` (CEM) per environment step, with the
-  model of the smallest n;
+  model of the smallest n, the models taking turns step by step;
 - `throughput`: rows per second of `ModelEnv.step` (the planner's call) at planning batch sizes;
 - `pets`: stock PETS (`mbrl-symbolic` console script, fresh process) for `--pets-steps` steps:
   total wall time and episode rewards.
@@ -29,7 +29,7 @@ import platform
 import subprocess
 import sys
 import time
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Tuple
 
 import numpy as np
 import torch
@@ -116,19 +116,26 @@ def merge(args: argparse.Namespace, section: str, key: str, value: Any) -> None:
     path.write_text(json.dumps(data, indent=2))
 
 
-def time_planning(args, env, agent) -> Dict[str, Any]:
-    obs, _ = env.reset(seed=args.seed)
-    agent.reset()
-    agent.act(obs)  # warm-up: first-call allocations and traces
-    times = []
+def time_planning(args, planners: Dict[str, Tuple[Any, Any]]) -> Dict[str, Dict[str, Any]]:
+    """Median wall time of one ``agent.act`` per model, ``planners[name] = (env, agent)``. The
+    models take turns, one timed step each, so the VM's drift in speed (up to 1.5x within an hour
+    here) falls on all of them alike and their ratio holds."""
+    obs = {}
+    for name, (env, agent) in planners.items():
+        obs[name], _ = env.reset(seed=args.seed)
+        agent.reset()
+        agent.act(obs[name])  # warm-up: first-call allocations and traces
+    times: Dict[str, List[float]] = {name: [] for name in planners}
     for _ in range(args.plan_steps):
-        start = time.perf_counter()
-        action = agent.act(obs)
-        times.append(time.perf_counter() - start)
-        obs, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            obs, _ = env.reset()
-    return {"step_s_median": float(np.median(times)), "step_s_mean": float(np.mean(times)), "steps": len(times)}
+        for name, (env, agent) in planners.items():
+            start = time.perf_counter()
+            action = agent.act(obs[name])
+            times[name].append(time.perf_counter() - start)
+            obs[name], _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                obs[name], _ = env.reset()
+    return {name: {"step_s_median": float(np.median(t)), "step_s_mean": float(np.mean(t)), "steps": len(t)}
+            for name, t in times.items()}
 
 
 def time_model_env(args, env, model_env, obs) -> Dict[str, float]:
@@ -145,6 +152,8 @@ def time_model_env(args, env, model_env, obs) -> Dict[str, float]:
 
 
 def part_train_plan_throughput(args: argparse.Namespace) -> None:
+    planners: Dict[str, Tuple[Any, Any]] = {}
+    fits: Dict[str, Tuple[Any, int, float]] = {}
     for model_name in args.models:
         cfg = _common.compose([*overrides(args, model_name), f"overrides.num_epochs_train_model={args.mlp_epochs}"])
         _, _, _, test = _common.random_data(cfg, args.n_test, args.seed + 1000)
@@ -169,16 +178,21 @@ def part_train_plan_throughput(args: argparse.Namespace) -> None:
                 continue
             model_env, agent = _common.build_agent(cfg, env, model, term_fn, reward_fn)
             if "plan" in args.parts:
-                plan = {**time_planning(args, env, agent), "trained_on": n}
-                build = getattr(getattr(model.model, "evaluator", None), "build_seconds", None)
-                if build is not None:  # the compiled planner path's build, against this round's fit
-                    plan.update(build_s=build, build_over_fit=build / wall)
-                merge(args, "plan", model_name, plan)
-                print(f"[plan] {model_name}: {plan['step_s_median'] * 1e3:.1f} ms per step (median)", flush=True)
+                planners[model_name] = (env, agent)
+                fits[model_name] = (model, n, wall)
             if "throughput" in args.parts:
                 rows = time_model_env(args, env, model_env, test.obs[0])
                 merge(args, "throughput", model_name, rows)
                 print(f"[throughput] {model_name}: " + ", ".join(f"B={b}: {v:.3g} rows/s" for b, v in rows.items()))
+    if planners:
+        for model_name, plan in time_planning(args, planners).items():
+            model, n, wall = fits[model_name]
+            plan["trained_on"] = n
+            build = getattr(getattr(model.model, "evaluator", None), "build_seconds", None)
+            if build is not None:  # the compiled planner path's build, against this round's fit
+                plan.update(build_s=build, build_over_fit=build / wall)
+            merge(args, "plan", model_name, plan)
+            print(f"[plan] {model_name}: {plan['step_s_median'] * 1e3:.1f} ms per step (median)", flush=True)
 
 
 def part_pets(args: argparse.Namespace) -> None:

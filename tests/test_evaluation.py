@@ -1,6 +1,7 @@
 """Evaluation: Operon's own evaluator, sympy and numpy as oracles for the compiled torch graphs,
 and the guard between the expressions and the planner."""
 import concurrent.futures
+import pathlib
 
 import numpy as np
 import pyoperon
@@ -215,6 +216,37 @@ def test_the_compiled_path_serves_float32_and_leaves_gradients_to_torch():
     x.requires_grad_(True)
     compiled.routed([0, 1, 2], x, c, positions).sum().backward()  # through the traced torch path
     torch.testing.assert_close(x.grad[:, 0], 2 * torch.cos(x.detach()[:, 0]))
+
+
+@pytest.mark.skipif(not any(pathlib.Path(d, "libmvec.so").exists() for d in ("/usr/lib/x86_64-linux-gnu",
+                                                                             "/lib/x86_64-linux-gnu")),
+                    reason="glibc's vector math (libmvec) is not installed for the linker")
+def test_the_vector_math_build_runs_libmvec_and_agrees_with_the_scalar_build(monkeypatch):
+    from mbrl_symbolic.evaluation import compiled as module
+
+    # A law of each libm function, a hinge and an edge, on rows that reach NaN, inf and the tails.
+    trees = [[("aq",), ("sin",), ("var", 0), ("cos",), ("mul",), ("const", 1.3), ("var", 1)],
+             [("add",), ("exp",), ("var", 2), ("log",), ("var", 1)],
+             [("fmin",), ("tanh",), ("var", 0), ("fmax",), ("acos",), ("var", 1), ("atan",), ("var", 2)],
+             [("pow",), ("var", 0), ("sub",), ("cbrt",), ("var", 1), ("log1p",), ("var", 2)]]
+    members = _members(trees * 3, n_outputs=4)
+    x = torch.cat([torch.randn(997, 3, dtype=torch.float64) * 3,
+                   torch.tensor([[np.nan, 0.0, 710.0], [np.inf, -1.0, -np.inf], [1e30, 1.0, -1.0]], dtype=torch.float64)])
+    positions = torch.randint(3, (len(x),), generator=torch.Generator().manual_seed(0))
+    results = []
+    for builds in (module.BUILDS, module.BUILDS[1:]):
+        monkeypatch.setattr(module, "BUILDS", builds)
+        evaluator, guard = CompiledEvaluator(members), OutputGuard(4, 10.0)
+        guard.set_band(np.full(4, -1e6), np.full(4, 1e6), np.zeros(4))
+        with torch.no_grad():
+            out = evaluator.routed([2, 0, 1], x, torch.tensor(evaluator.initial_constants, dtype=torch.float64), positions,
+                                   guard)
+        library = pathlib.Path(evaluator._lib._name).read_bytes()
+        results.append((out, int(guard.nonfinite_outputs), b"_ZGV" in library))
+    (vector, vector_bad, vector_calls), (scalar, scalar_bad, scalar_calls) = results
+    assert vector_calls and not scalar_calls  # the SIMD variants really are linked, and only there
+    torch.testing.assert_close(vector, scalar, rtol=1e-12, atol=1e-12)
+    assert vector_bad == scalar_bad > 0
 
 
 def test_threads_split_a_large_batch_into_chunks_with_the_same_rows_and_counts(monkeypatch):

@@ -2,12 +2,13 @@
 per set of expressions with the system's C compiler and called through ctypes.
 
 One call evaluates each row with the member it is routed to and applies the guard (non-finite
-values replaced and counted, the clip band) in the same loop, in double precision, for float32 or
-float64 rows on the CPU. With ``threads`` > 1 a large batch is split into that many contiguous
-chunks, each run by the same function on a thread of a standard-library pool (ctypes releases the
-GIL during the call), so the planner's batches use the cores that the search used. The
-constants are passed at every call, so refitted constants need no rebuild; the shared library is
-cached by the hash of its source. Without a C compiler, or on any
+values replaced and counted, the clip band), in double precision, for float32 or float64 rows on
+the CPU. Rows go through a member's expressions ``LANES`` at a time, so the compiler vectorizes the
+arithmetic and, where glibc's libmvec is there, the math functions. With ``threads`` > 1 a large
+batch is split into that many contiguous chunks, each run by the same function on a thread of a
+standard-library pool (ctypes releases the GIL during the call), so the planner's batches use the
+cores that the search used. The constants are passed at every call, so refitted constants need no
+rebuild; the shared library is cached by the hash of its source. Without a C compiler, or on any
 other device, or when gradients are needed, the traced torch path serves instead (one log line).
 """
 import concurrent.futures
@@ -35,27 +36,50 @@ from .traced import TracedEvaluator
 
 log = logging.getLogger(__name__)
 
+# Math functions are called through aliases (``m_sin`` for libm's ``sin``, and so on) that the
+# compiler does not know as builtins: it can then neither fold them (gcc folds sin(atan(x)) to a
+# form that gives -1 for a NaN x where torch gives NaN) nor assume anything but what the
+# declarations say. With glibc's libmvec the aliases are declared SIMD, so a block's loop runs on
+# vectors (``_ZGVdN4v_sin`` for 4 doubles on AVX2); elsewhere the same source calls them one by one.
+_LIBM_UNARY = ("acos", "asin", "atan", "cbrt", "cos", "cosh", "exp", "log", "log1p", "sin", "sinh", "tan", "tanh")
 _C_UNARY = {
-    "neg": "(-{})", "abs": "fabs({})", "acos": "acos(unit({}))", "asin": "asin(unit({}))", "atan": "atan({})", "cbrt": "cbrt({})",
-    "ceil": "ceil({})", "cos": "cos({})", "cosh": "cosh({})", "exp": "exp({})", "floor": "floor({})", "log": "log({})",
-    "logabs": "log(fabs({}))", "log1p": "log1p({})", "sin": "sin({})", "sinh": "sinh({})", "sqrt": "sqrt({})",
-    "sqrtabs": "sqrt(fabs({}))", "square": "sq({})", "tan": "tan({})", "tanh": "tanh({})",
+    **{name: f"m_{name}({{}})" for name in _LIBM_UNARY},
+    "acos": "m_acos(unit({}))", "asin": "m_asin(unit({}))", "neg": "(-{})", "abs": "fabs({})", "ceil": "ceil({})", "floor": "floor({})", "logabs": "m_log(fabs({}))",
+    "sqrt": "sqrt({})", "sqrtabs": "sqrt(fabs({}))", "square": "sq({})",
 }
 _C_BINARY = {
     "add": "({} + {})", "sub": "({} - {})", "mul": "({} * {})", "div": "({} / {})", "aq": "aq({}, {})",
-    "pow": "pow({}, {})", "powabs": "pow(fabs({}), {})", "fmin": "fmin({}, {})", "fmax": "fmax({}, {})",
+    "pow": "m_pow({}, {})", "powabs": "m_pow(fabs({}), {})", "fmin": "mn({}, {})", "fmax": "mx({}, {})",
 }
 assert set(_C_UNARY) | set(_C_BINARY) == set(ARITY) - {"var", "const"}
 
+# Rows per block: one loop per output runs over a block's lanes, which the compiler turns into
+# vector instructions (4, 8 and 16 measured alike on HalfCheetah's laws).
+LANES = 8
 _PRELUDE = """#include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
+#define LANES %d
+#ifdef MBRL_SYMBOLIC_MVEC
+#define SIMD _Pragma("omp declare simd notinbranch")
+#else
+#define SIMD
+#endif
+#define STR2(x) #x
+#define STR(x) STR2(x)
+#define LIBM(name) __asm__(STR(__USER_LABEL_PREFIX__) #name)
+%s
+SIMD __attribute__((const)) double m_pow(double, double) LIBM(pow);
 static inline double sq(double a) { return a * a; }
 static inline double aq(double a, double b) { return a / sqrt(1.0 + b * b); }
 static inline double unit(double a) { return a < -1.0 ? -1.0 : (a > 1.0 ? 1.0 : a); }  /* NaN stays NaN */
-"""
+/* fmin/fmax as torch's: a NaN argument gives the other one */
+static inline double mn(double a, double b) { return (a < b || b != b) ? a : b; }
+static inline double mx(double a, double b) { return (a > b || b != b) ? a : b; }
+""" % (LANES, "\n".join(f"SIMD __attribute__((const)) double m_{name}(double) LIBM({name});" for name in _LIBM_UNARY))
 # One function per row type T (of x and out). Rows are first put in order of their member (a
-# counting sort), so that each member's loop runs without a branch on the member.
+# counting sort), then gathered LANES at a time into a block of doubles, input by input; the last
+# block of a member is padded with copies of the block's first row, whose results are not written.
 _FUNCTION = """
 {members}
 int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int64_t *members, int64_t n_routes,
@@ -69,17 +93,24 @@ int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int
     for (int64_t i = 0; i < n; i++) start[positions[i] + 1]++;
     for (int k = 0; k < {n_members}; k++) {{ start[k + 1] += start[k]; fill[k] = start[k]; }}
     for (int64_t i = 0; i < n; i++) order[fill[positions[i]]++] = i;
-    double y[{n_out}];
+    double r[{n_in} * LANES], y[{n_out} * LANES];
     for (int k = 0; k < n_routes; k++) {{
-        for (int64_t j = start[k]; j < start[k + 1]; j++) {{
-            int64_t i = order[j];
+        for (int64_t j = start[k]; j < start[k + 1]; j += LANES) {{
+            int lanes = start[k + 1] - j < LANES ? (int)(start[k + 1] - j) : LANES;
+            for (int l = 0; l < LANES; l++) {{
+                const T *row = x + order[j + (l < lanes ? l : 0)] * {n_in};
+                for (int v = 0; v < {n_in}; v++) r[v * LANES + l] = (double)row[v];
+            }}
             switch (members[k]) {{
 {cases}
             }}
-            for (int o = 0; o < {n_out}; o++) {{
-                double v = y[o];
-                if (!isfinite(v)) {{ v = fallback[o]; bad++; }}
-                out[i * {n_out} + o] = (T)(v < low[o] ? low[o] : (v > high[o] ? high[o] : v));
+            for (int l = 0; l < lanes; l++) {{
+                int64_t i = order[j + l];
+                for (int o = 0; o < {n_out}; o++) {{
+                    double v = y[o * LANES + l];
+                    if (!isfinite(v)) {{ v = fallback[o]; bad++; }}
+                    out[i * {n_out} + o] = (T)(v < low[o] ? low[o] : (v > high[o] ? high[o] : v));
+                }}
             }}
         }}
     }}
@@ -94,21 +125,22 @@ def c_source(members: Sequence[Sequence[Expression]]) -> str:
     n_in, n_out = members[0][0].n_inputs, len(members[0])
     bodies = []
     for row, starts in zip(members, constant_offsets(members)):
-        bodies.append("\n".join(f"    y[{o}] = {_c_expression(expr, starts[o])};" for o, expr in enumerate(row)))
+        bodies.append("\n".join(f"    _Pragma(\"omp simd\") for (int l = 0; l < LANES; l++) y[{o} * LANES + l] = "
+                                f"{_c_expression(expr, starts[o])};" for o, expr in enumerate(row)))
+    functions = "\n".join(f"static void member_{m}(const double *restrict r, const double *restrict c, "
+                          f"double *restrict y) {{\n{b}\n}}" for m, b in enumerate(bodies))
+    cases = "\n".join(f"            case {m}: member_{m}(r, c, y); break;" for m in range(len(bodies)))
     body = ""
-    for name, ctype in (("f32", "float"), ("f64", "double")):
-        functions = "\n".join(f"static inline void member_{name}_{m}(const T *r, const double *c, double *y) {{\n{b}\n}}"
-                               for m, b in enumerate(bodies))
-        cases = "\n".join(f"            case {m}: member_{name}_{m}(x + i * {n_in}, c, y); break;" for m in range(len(bodies)))
-        body += f"#define T {ctype}\n" + _FUNCTION.format(name=name, n_members=len(bodies), n_out=n_out, members=functions,
-                                                         cases=cases) + "#undef T\n"
+    for i, (name, ctype) in enumerate((("f32", "float"), ("f64", "double"))):
+        body += f"#define T {ctype}\n" + _FUNCTION.format(name=name, n_members=len(bodies), n_in=n_in, n_out=n_out,
+                                                         members=functions if i == 0 else "", cases=cases) + "#undef T\n"
     return _PRELUDE + body
 
 
 def _c_expression(expr: Expression, offset: int) -> str:
-    """``expr`` as a C expression over the row ``r`` and the flat constants ``c``, its own
-    constants starting at ``c[offset]``."""
-    return expr.fold(var=lambda j: f"(double)r[{j}]", const=lambda k, value: f"c[{offset + k}]",
+    """``expr`` as a C expression over lane ``l`` of the block ``r`` and the flat constants ``c``,
+    its own constants starting at ``c[offset]``."""
+    return expr.fold(var=lambda j: f"r[{j} * LANES + l]", const=lambda k, value: f"c[{offset + k}]",
                      unary=lambda op, a: _C_UNARY[op].format(a), binary=lambda op, a, b: _C_BINARY[op].format(a, b))
 
 
@@ -127,6 +159,13 @@ def _cache_dir() -> pathlib.Path:
     return path
 
 
+# The compiler's flags and libraries, tried in turn. -march=native tunes the library to this CPU, so
+# the host is part of its name, as are the flags. The first links glibc's vector math (libmvec;
+# -z defs fails the link where one of its functions is missing); the second calls the scalar ones.
+_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fopenmp-simd", "-shared", "-fPIC")
+BUILDS = ((_FLAGS + ("-DMBRL_SYMBOLIC_MVEC", "-Wl,-z,defs"), ("-lmvec", "-lm")), (_FLAGS, ("-lm",)))
+
+
 def build(source: str) -> ctypes.CDLL:
     """Compiles ``source`` into a shared library (cached by its hash) and loads it.
 
@@ -136,22 +175,26 @@ def build(source: str) -> ctypes.CDLL:
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
-    # -march=native tunes the library to this CPU, so the host is part of its name, as are the flags.
-    # No -fno-math-errno: with it gcc 12 folds sin(atan(sqrt(-1))) to -1 where torch gives NaN.
-    flags = ["-O3", "-march=native", "-shared", "-fPIC"]
-    digest = hashlib.sha256((source + " ".join(flags) + sys.platform + platform.node() + platform.machine()
-                             ).encode()).hexdigest()[:24]
-    library = _cache_dir() / f"members_{digest}.so"
-    if not library.exists():
+    errors = []
+    for flags, libraries in BUILDS:
+        digest = hashlib.sha256((source + " ".join(flags + libraries) + sys.platform + platform.node() + platform.machine()
+                                 ).encode()).hexdigest()[:24]
+        library = _cache_dir() / f"members_{digest}.so"
+        if library.exists():
+            break
         src = library.with_suffix(f".{os.getpid()}.c")
         src.write_text(source)
         tmp = library.with_suffix(f".{os.getpid()}.so")
-        done = subprocess.run([cc, *flags, "-o", str(tmp), str(src), "-lm"], capture_output=True, text=True)
+        done = subprocess.run([cc, *flags, "-o", str(tmp), str(src), *libraries], capture_output=True, text=True)
         src.unlink(missing_ok=True)
-        if done.returncode != 0:
-            raise RuntimeError(f"{cc} failed: {done.stderr.strip()[:500]}")
-        os.replace(tmp, library)  # atomic: a concurrent process sees the whole library or none
-        _prune(library.parent)
+        if done.returncode == 0:
+            os.replace(tmp, library)  # atomic: a concurrent process sees the whole library or none
+            _prune(library.parent)
+            break
+        tmp.unlink(missing_ok=True)
+        errors.append(done.stderr.strip()[:500])
+    else:
+        raise RuntimeError(f"{cc} failed: {errors[-1]}")
     lib = ctypes.CDLL(str(library))
     for name in ("routed_f32", "routed_f64"):
         fn = getattr(lib, name)
