@@ -118,8 +118,8 @@ def merge(args: argparse.Namespace, section: str, key: str, value: Any) -> None:
 
 def time_planning(args, planners: Dict[str, Tuple[Any, Any]]) -> Dict[str, Dict[str, Any]]:
     """Median wall time of one ``agent.act`` per model, ``planners[name] = (env, agent)``. The
-    models take turns, one timed step each, so the VM's drift in speed (up to 1.5x within an hour
-    here) falls on all of them alike and their ratio holds."""
+    models take turns, one timed step each, so the VM's drift in speed (the floor moved from 63 to
+    112 ms per step within minutes here) falls on all of them alike and their ratio holds."""
     obs = {}
     for name, (env, agent) in planners.items():
         obs[name], _ = env.reset(seed=args.seed)

@@ -224,7 +224,7 @@ def test_the_compiled_path_serves_float32_and_leaves_gradients_to_torch():
 def test_the_vector_math_build_runs_libmvec_and_agrees_with_the_scalar_build(monkeypatch):
     from mbrl_symbolic.evaluation import compiled as module
 
-    # A law of each libm function, a hinge and an edge, on rows that reach NaN, inf and the tails.
+    # Laws of ten libm functions, the hinges and acos's clamped edge, on rows with NaN, inf and tails.
     trees = [[("aq",), ("sin",), ("var", 0), ("cos",), ("mul",), ("const", 1.3), ("var", 1)],
              [("add",), ("exp",), ("var", 2), ("log",), ("var", 1)],
              [("fmin",), ("tanh",), ("var", 0), ("fmax",), ("acos",), ("var", 1), ("atan",), ("var", 2)],
