@@ -175,7 +175,6 @@ def build(source: str) -> ctypes.CDLL:
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
-    errors = []
     for flags, libraries in BUILDS:
         digest = hashlib.sha256((source + " ".join(flags + libraries) + sys.platform + platform.node() + platform.machine()
                                  ).encode()).hexdigest()[:24]
@@ -192,9 +191,8 @@ def build(source: str) -> ctypes.CDLL:
             _prune(library.parent)
             break
         tmp.unlink(missing_ok=True)
-        errors.append(done.stderr.strip()[:500])
-    else:
-        raise RuntimeError(f"{cc} failed: {errors[-1]}")
+    else:  # every build failed: the last one's error, the scalar build's
+        raise RuntimeError(f"{cc} failed: {done.stderr.strip()[:500]}")
     lib = ctypes.CDLL(str(library))
     for name in ("routed_f32", "routed_f64"):
         fn = getattr(lib, name)
