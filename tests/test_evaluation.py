@@ -92,10 +92,18 @@ def test_a_fitted_operon_model_matches_its_predict(seed, dtype):
                           n_threads=1, random_state=seed).fit(X, y)
     X_test = rng.uniform(-2, 2, (2000, 3))
     ref = est.predict(X_test).astype(np.float64)
-    got = _evaluate(est.expression_, torch.tensor(X_test, dtype=dtype)).double().numpy()
+    x = torch.tensor(X_test, dtype=dtype)
+    e = est.expression_
+    compiled = CompiledEvaluator([[e]])
+    with torch.no_grad():  # the planner's path, in the rows' precision
+        fast = compiled.routed([0], x, torch.tensor(e.constants, dtype=torch.float64),
+                               torch.zeros(len(x), dtype=torch.int64))
+    assert compiled.build_seconds is not None
     finite = np.isfinite(ref)
     tol = 1e-5 if dtype == torch.float64 else 1e-4
-    np.testing.assert_allclose(got[finite], ref[finite], rtol=tol, atol=tol * np.abs(ref[finite]).max())
+    for got in (_evaluate(e, x), fast[:, 0]):
+        got = got.double().numpy()
+        np.testing.assert_allclose(got[finite], ref[finite], rtol=tol, atol=tol * np.abs(ref[finite]).max())
 
 
 def test_gradients_with_respect_to_inputs_and_constants():
@@ -233,20 +241,24 @@ def test_the_vector_math_build_runs_libmvec_and_agrees_with_the_scalar_build(mon
     x = torch.cat([torch.randn(997, 3, dtype=torch.float64) * 3,
                    torch.tensor([[np.nan, 0.0, 710.0], [np.inf, -1.0, -np.inf], [1e30, 1.0, -1.0]], dtype=torch.float64)])
     positions = torch.randint(3, (len(x),), generator=torch.Generator().manual_seed(0))
-    results = []
-    for builds in (module.BUILDS, module.BUILDS[1:]):
-        monkeypatch.setattr(module, "BUILDS", builds)
-        evaluator, guard = CompiledEvaluator(members), OutputGuard(4, 10.0)
-        guard.set_band(np.full(4, -1e6), np.full(4, 1e6), np.zeros(4))
-        with torch.no_grad():
-            out = evaluator.routed([2, 0, 1], x, torch.tensor(evaluator.initial_constants, dtype=torch.float64), positions,
-                                   guard)
-        library = pathlib.Path(evaluator._lib._name).read_bytes()
-        results.append((out, int(guard.nonfinite_outputs), b"_ZGV" in library))
-    (vector, vector_bad, vector_calls), (scalar, scalar_bad, scalar_calls) = results
-    assert vector_calls and not scalar_calls  # the SIMD variants really are linked, and only there
-    torch.testing.assert_close(vector, scalar, rtol=1e-12, atol=1e-12)
-    assert vector_bad == scalar_bad > 0
+    shipped = module.BUILDS
+    for dtype, rtol in ((torch.float64, 1e-12), (torch.float32, 1e-5)):
+        results = []
+        for builds in (shipped, shipped[1:]):
+            monkeypatch.setattr(module, "BUILDS", builds)
+            evaluator, guard = CompiledEvaluator(members), OutputGuard(4, 10.0)
+            guard.set_band(np.full(4, -1e6), np.full(4, 1e6), np.zeros(4))
+            with torch.no_grad():
+                c = torch.tensor(evaluator.initial_constants, dtype=torch.float64)
+                out = evaluator.routed([2, 0, 1], x.to(dtype), c, positions, guard)
+            library = pathlib.Path(evaluator._lib._name).read_bytes()
+            results.append((out, int(guard.nonfinite_outputs), library))
+        (vector, vector_bad, vector_lib), (scalar, scalar_bad, scalar_lib) = results
+        # The SIMD variants really are linked, only there, and float rows get float's (sinf's).
+        assert b"_ZGV" in vector_lib and b"v_sinf" in vector_lib and b"_ZGV" not in scalar_lib
+        assert out.dtype == dtype
+        torch.testing.assert_close(vector, scalar, rtol=rtol, atol=rtol)
+        assert vector_bad == scalar_bad > 0
 
 
 def test_threads_split_a_large_batch_into_chunks_with_the_same_rows_and_counts(monkeypatch):

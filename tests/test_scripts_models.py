@@ -1,7 +1,7 @@
 """The model studies (model selection, open-loop error, noise) at a tiny, CI-sized configuration."""
 import numpy as np
 
-from scripts_support import TINY, TINY_CEM, TINY_SYMBOLIC, run_script, sweep_rows
+from scripts_support import TINY, TINY_CEM, TINY_SYMBOLIC, rows, run_script, sweep_rows
 
 
 def test_model_selection_applies_every_rule_to_the_same_fronts(tmp_path):
@@ -63,3 +63,15 @@ def test_new_initial_conditions_scores_both_starts_of_each_system_and_selection(
     assert all(r["holds_same_start"] and r["holds_new_start"] for r in spring), spring  # a linear law extrapolates
     summary = (out / "new_initial_conditions_summary.md").read_text()
     assert summary.count("| spring |") == 2 and "| **all** | shell + pool |" in summary
+
+
+def test_reward_inputs_searches_the_reward_on_both_input_sets(tmp_path):
+    out = tmp_path / "reward_inputs.csv"
+    run_script("reward_inputs.py", ["--envs", "gym___HalfCheetah-v4", "--seeds", "0", "--transitions", "60",
+                                    "--eval", "80", "--out", str(out),
+                                    *(a for o in TINY_SYMBOLIC[:3] for a in ("--override", o))], tmp_path)
+    table = rows(out)
+    assert [r["inputs"] for r in table] == ["s,a", "s,a,s'"]
+    assert all(np.isfinite(float(r[k])) for r in table for k in ("eval_nmse", "ctrl_slope", "ctrl_r2"))
+    assert all(int(r["nodes"]) >= 1 and r["law"] for r in table)
+    assert not any(f"n{i}" in table[0]["law"] for i in range(17))  # (s, a) has no next state to use

@@ -2,14 +2,16 @@
 per set of expressions with the system's C compiler and called through ctypes.
 
 One call evaluates each row with the member it is routed to and applies the guard (non-finite
-values replaced and counted, the clip band), in double precision, for float32 or float64 rows on
-the CPU. Rows go through a member's expressions ``LANES`` at a time, so the compiler vectorizes the
-arithmetic and, where glibc's libmvec is there, the math functions. With ``threads`` > 1 a large
-batch is split into that many contiguous chunks, each run by the same function on a thread of a
-standard-library pool (ctypes releases the GIL during the call), so the planner's batches use the
-cores that the search used. The constants are passed at every call, so refitted constants need no
-rebuild; the shared library is cached by the hash of its source. Without a C compiler, or on any
-other device, or when gradients are needed, the traced torch path serves instead (one log line).
+values replaced and counted, the clip band) on the CPU, in the rows' precision as the torch path
+does: float32 rows (the planner's) in float, float64 rows in double. Rows go through a member's
+expressions ``LANES`` at a time, so the compiler vectorizes the arithmetic and, where glibc's
+libmvec is there, the math functions (8 floats or 4 doubles per AVX2 instruction). With
+``threads`` > 1 a large batch is split into that many contiguous chunks, each run by the same
+function on a thread of a standard-library pool (ctypes releases the GIL during the call), so the
+planner's batches use the cores that the search used. The constants are passed at every call, so
+refitted constants need no rebuild; the shared library is cached by the hash of its source.
+Without a C compiler, or on any other device, or when gradients are needed, the traced torch path
+serves instead (one log line).
 """
 import concurrent.futures
 import ctypes
@@ -40,16 +42,20 @@ log = logging.getLogger(__name__)
 # compiler does not know as builtins: it can then neither fold them (gcc folds sin(atan(x)) to a
 # form that gives -1 for a NaN x where torch gives NaN) nor assume anything but what the
 # declarations say. With glibc's libmvec the aliases are declared SIMD, so a block's loop runs on
-# vectors (``_ZGVdN4v_sin`` for 4 doubles on AVX2); elsewhere the same source calls them one by one.
+# vectors (``_ZGVdN8v_sinf`` for 8 floats on AVX2); elsewhere the same source calls them one by one.
 _LIBM_UNARY = ("acos", "asin", "atan", "cbrt", "cos", "cosh", "exp", "log", "log1p", "sin", "sinh", "tan", "tanh")
+# Templates of one operation on operands {a} (and {b}) in the rows' precision: {s} is the C suffix
+# of its functions ("f" for float rows, "" for double).
 _C_UNARY = {
-    **{name: f"m_{name}({{}})" for name in _LIBM_UNARY},
-    "acos": "m_acos(unit({}))", "asin": "m_asin(unit({}))", "neg": "(-{})", "abs": "fabs({})", "ceil": "ceil({})", "floor": "floor({})", "logabs": "m_log(fabs({}))",
-    "sqrt": "sqrt({})", "sqrtabs": "sqrt(fabs({}))", "square": "sq({})",
+    **{name: f"m_{name}{{s}}({{a}})" for name in _LIBM_UNARY},
+    "acos": "m_acos{s}(unit{s}({a}))", "asin": "m_asin{s}(unit{s}({a}))", "neg": "(-{a})", "abs": "fabs{s}({a})",
+    "ceil": "ceil{s}({a})", "floor": "floor{s}({a})", "logabs": "m_log{s}(fabs{s}({a}))", "sqrt": "sqrt{s}({a})",
+    "sqrtabs": "sqrt{s}(fabs{s}({a}))", "square": "sq{s}({a})",
 }
 _C_BINARY = {
-    "add": "({} + {})", "sub": "({} - {})", "mul": "({} * {})", "div": "({} / {})", "aq": "aq({}, {})",
-    "pow": "m_pow({}, {})", "powabs": "m_pow(fabs({}), {})", "fmin": "mn({}, {})", "fmax": "mx({}, {})",
+    "add": "({a} + {b})", "sub": "({a} - {b})", "mul": "({a} * {b})", "div": "({a} / {b})", "aq": "aq{s}({a}, {b})",
+    "pow": "m_pow{s}({a}, {b})", "powabs": "m_pow{s}(fabs{s}({a}), {b})", "fmin": "mn{s}({a}, {b})",
+    "fmax": "mx{s}({a}, {b})",
 }
 assert set(_C_UNARY) | set(_C_BINARY) == set(ARITY) - {"var", "const"}
 
@@ -68,22 +74,25 @@ _PRELUDE = """#include <math.h>
 #define STR2(x) #x
 #define STR(x) STR2(x)
 #define LIBM(name) __asm__(STR(__USER_LABEL_PREFIX__) #name)
-%s
-SIMD __attribute__((const)) double m_pow(double, double) LIBM(pow);
-static inline double sq(double a) { return a * a; }
-static inline double aq(double a, double b) { return a / sqrt(1.0 + b * b); }
-static inline double unit(double a) { return a < -1.0 ? -1.0 : (a > 1.0 ? 1.0 : a); }  /* NaN stays NaN */
+""" % LANES
+# Per precision W (suffix S): the libm aliases, and the operators that are not libm's.
+_HELPERS = """{libm}
+SIMD __attribute__((const)) {W} m_pow{S}({W}, {W}) LIBM(pow{S});
+static inline {W} sq{S}({W} a) {{ return a * a; }}
+static inline {W} aq{S}({W} a, {W} b) {{ return a / sqrt{S}(({W})1 + b * b); }}
+static inline {W} unit{S}({W} a) {{ return a < ({W})-1 ? ({W})-1 : (a > ({W})1 ? ({W})1 : a); }}  /* NaN stays NaN */
 /* fmin/fmax as torch's: a NaN argument gives the other one */
-static inline double mn(double a, double b) { return (a < b || b != b) ? a : b; }
-static inline double mx(double a, double b) { return (a > b || b != b) ? a : b; }
-""" % (LANES, "\n".join(f"SIMD __attribute__((const)) double m_{name}(double) LIBM({name});" for name in _LIBM_UNARY))
-# One function per row type T (of x and out). Rows are first put in order of their member (a
-# counting sort), then gathered LANES at a time into a block of doubles, input by input; the last
-# block of a member is padded with copies of the block's first row, whose results are not written.
+static inline {W} mn{S}({W} a, {W} b) {{ return (a < b || b != b) ? a : b; }}
+static inline {W} mx{S}({W} a, {W} b) {{ return (a > b || b != b) ? a : b; }}
+"""
+# One function per row type T (of x and out), which is also the precision of the arithmetic, as on
+# the torch path. Rows are first put in order of their member (a counting sort), then gathered
+# LANES at a time into a block, input by input; the last block of a member is padded with copies of
+# the block's first row, whose results are not written.
 _FUNCTION = """
 {members}
 int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int64_t *members, int64_t n_routes,
-                      const double *c, const double *low, const double *high, const double *fallback, T *out) {{
+                      const T *c, const double *low, const double *high, const double *fallback, T *out) {{
     int64_t bad = 0, start[{n_members} + 1] = {{0}}, fill[{n_members}];
     if (n_routes < 1 || n_routes > {n_members}) return -2;
     for (int64_t i = 0; i < n; i++) if (positions[i] < 0 || positions[i] >= n_routes) return -2;
@@ -93,24 +102,30 @@ int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int
     for (int64_t i = 0; i < n; i++) start[positions[i] + 1]++;
     for (int k = 0; k < {n_members}; k++) {{ start[k + 1] += start[k]; fill[k] = start[k]; }}
     for (int64_t i = 0; i < n; i++) order[fill[positions[i]]++] = i;
-    double r[{n_in} * LANES], y[{n_out} * LANES];
+    T r[{n_in} * LANES], y[{n_out} * LANES];
     for (int k = 0; k < n_routes; k++) {{
         for (int64_t j = start[k]; j < start[k + 1]; j += LANES) {{
             int lanes = start[k + 1] - j < LANES ? (int)(start[k + 1] - j) : LANES;
             for (int l = 0; l < LANES; l++) {{
                 const T *row = x + order[j + (l < lanes ? l : 0)] * {n_in};
-                for (int v = 0; v < {n_in}; v++) r[v * LANES + l] = (double)row[v];
+                for (int v = 0; v < {n_in}; v++) r[v * LANES + l] = row[v];
             }}
             switch (members[k]) {{
 {cases}
             }}
-            for (int l = 0; l < lanes; l++) {{
-                int64_t i = order[j + l];
-                for (int o = 0; o < {n_out}; o++) {{
-                    double v = y[o * LANES + l];
-                    if (!isfinite(v)) {{ v = fallback[o]; bad++; }}
-                    out[i * {n_out} + o] = (T)(v < low[o] ? low[o] : (v > high[o] ? high[o] : v));
+            for (int o = 0; o < {n_out}; o++) {{  /* the guard, on the block's lanes; padding is not counted */
+                const T lo = (T)low[o], hi = (T)high[o], fb = (T)fallback[o];
+                T *v = y + o * LANES;
+                _Pragma("omp simd reduction(+:bad)") for (int l = 0; l < LANES; l++) {{
+                    int ok = isfinite(v[l]) != 0;
+                    bad += !ok & (l < lanes);
+                    T w = ok ? v[l] : fb;
+                    v[l] = w < lo ? lo : (w > hi ? hi : w);
                 }}
+            }}
+            for (int l = 0; l < lanes; l++) {{
+                T *row = out + order[j + l] * {n_out};
+                for (int o = 0; o < {n_out}; o++) row[o] = y[o * LANES + l];
             }}
         }}
     }}
@@ -123,25 +138,29 @@ int64_t routed_{name}(const T *x, int64_t n, const int64_t *positions, const int
 def c_source(members: Sequence[Sequence[Expression]]) -> str:
     """The C source of the routed, guarded evaluation of ``members[m][o]``."""
     n_in, n_out = members[0][0].n_inputs, len(members[0])
-    bodies = []
-    for row, starts in zip(members, constant_offsets(members)):
-        bodies.append("\n".join(f"    _Pragma(\"omp simd\") for (int l = 0; l < LANES; l++) y[{o} * LANES + l] = "
-                                f"{_c_expression(expr, starts[o])};" for o, expr in enumerate(row)))
-    functions = "\n".join(f"static void member_{m}(const double *restrict r, const double *restrict c, "
-                          f"double *restrict y) {{\n{b}\n}}" for m, b in enumerate(bodies))
-    cases = "\n".join(f"            case {m}: member_{m}(r, c, y); break;" for m in range(len(bodies)))
-    body = ""
-    for i, (name, ctype) in enumerate((("f32", "float"), ("f64", "double"))):
-        body += f"#define T {ctype}\n" + _FUNCTION.format(name=name, n_members=len(bodies), n_in=n_in, n_out=n_out,
-                                                         members=functions if i == 0 else "", cases=cases) + "#undef T\n"
-    return _PRELUDE + body
+    source = _PRELUDE
+    for name, ctype, suffix in (("f32", "float", "f"), ("f64", "double", "")):
+        libm = "\n".join(f"SIMD __attribute__((const)) {ctype} m_{f}{suffix}({ctype}) LIBM({f}{suffix});"
+                         for f in _LIBM_UNARY)
+        functions = []
+        for m, (row, starts) in enumerate(zip(members, constant_offsets(members))):
+            body = "\n".join(f"    _Pragma(\"omp simd\") for (int l = 0; l < LANES; l++) y[{o} * LANES + l] = "
+                             f"{_c_expression(expr, starts[o], suffix)};" for o, expr in enumerate(row))
+            functions.append(f"static void member_{m}_{name}(const T *restrict r, const T *restrict c, "
+                             f"T *restrict y) {{\n{body}\n}}")
+        cases = "\n".join(f"            case {m}: member_{m}_{name}(r, c, y); break;" for m in range(len(members)))
+        source += (f"#define T {ctype}\n" + _HELPERS.format(libm=libm, W=ctype, S=suffix)
+                   + _FUNCTION.format(name=name, n_members=len(members), n_in=n_in, n_out=n_out,
+                                      members="\n".join(functions), cases=cases) + "#undef T\n")
+    return source
 
 
-def _c_expression(expr: Expression, offset: int) -> str:
+def _c_expression(expr: Expression, offset: int, suffix: str) -> str:
     """``expr`` as a C expression over lane ``l`` of the block ``r`` and the flat constants ``c``,
-    its own constants starting at ``c[offset]``."""
+    its own constants starting at ``c[offset]``, with the functions of ``suffix``'s precision."""
     return expr.fold(var=lambda j: f"r[{j} * LANES + l]", const=lambda k, value: f"c[{offset + k}]",
-                     unary=lambda op, a: _C_UNARY[op].format(a), binary=lambda op, a, b: _C_BINARY[op].format(a, b))
+                     unary=lambda op, a: _C_UNARY[op].format(a=a, s=suffix),
+                     binary=lambda op, a, b: _C_BINARY[op].format(a=a, b=b, s=suffix))
 
 
 def compiler() -> Optional[str]:
@@ -251,7 +270,7 @@ class CompiledEvaluator(Evaluator):
         elites = self._positions_of.get(key)
         if elites is None:
             elites = self._positions_of[key] = torch.tensor(key, dtype=torch.int64)
-        c = constants.detach().to(torch.float64).contiguous()
+        c = constants.detach().to(x.dtype).contiguous()
         if guard is None:
             low = torch.full((self.n_outputs,), -torch.inf, dtype=torch.float64)
             high, fallback = -low, torch.zeros(self.n_outputs, dtype=torch.float64)
