@@ -71,7 +71,8 @@ def test_reward_inputs_searches_the_reward_on_both_input_sets(tmp_path):
                                     "--eval", "80", "--out", str(out),
                                     *(a for o in TINY_SYMBOLIC[:3] for a in ("--override", o))], tmp_path)
     table = rows(out)
-    assert [r["inputs"] for r in table] == ["s,a", "s,a,s'"]
+    assert [r["inputs"] for r in table] == ["s,a", "s,a,s'", "s,a,predicted s'"]
+    assert table[1]["law"] == table[2]["law"]  # one law, scored on the true and on the predicted next state
     assert all(np.isfinite(float(r[k])) for r in table for k in ("eval_nmse", "ctrl_slope", "ctrl_r2"))
     assert all(int(r["nodes"]) >= 1 and r["law"] for r in table)
     assert not any(f"n{i}" in table[0]["law"] for i in range(17))  # (s, a) has no next state to use
