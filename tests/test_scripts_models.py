@@ -1,4 +1,5 @@
-"""The model studies (model selection, open-loop error, noise) at a tiny, CI-sized configuration."""
+"""The model studies (model selection, open-loop error, noise, a reward law's inputs) at a tiny, CI-sized
+configuration."""
 import numpy as np
 
 from scripts_support import TINY, TINY_CEM, TINY_SYMBOLIC, rows, run_script, sweep_rows
