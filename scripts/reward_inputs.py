@@ -30,10 +30,9 @@ import torch
 
 import _common
 from mbrl_symbolic.algebra import size, to_sympy
-from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings, fit_output
-from mbrl_symbolic.fitting.output import mse
+from mbrl_symbolic.fitting.output import mse, values
 from mbrl_symbolic.fitting.round import shell_split
 
 # gymnasium's control-cost weights (the reward's -w sum(a^2) term) of the v4 locomotion envs
@@ -62,12 +61,6 @@ def transitions(cfg, n: int, seed: int):
     _, _, _, buffer = _common.random_data(cfg, n, seed)
     data = buffer.get_all()
     return [np.asarray(v, dtype=np.float64) for v in (data.obs, data.act, data.next_obs, data.rewards)]
-
-
-def values(expr, x: np.ndarray) -> np.ndarray:
-    constants = torch.tensor(expr.constants, dtype=torch.float64)
-    with torch.no_grad():
-        return compile_expression(expr, 0)(torch.as_tensor(x), constants).numpy()
 
 
 def searched(x: np.ndarray, t: np.ndarray, n_obs: int, settings: FitSettings, seed: int):

@@ -145,11 +145,11 @@ def fit_noise_model(expr: Expression, rows: Rows, own: Rows, settings: FitSettin
     member's ``own`` training rows when fewer than 2 are held out or none has a finite residual."""
     if len(rows[1]) < 2:
         rows = own
-    residuals = rows[1] - _values(expr, rows[0])
+    residuals = rows[1] - values(expr, rows[0])
     finite = np.isfinite(residuals)  # the guard replaces non-finite predictions; they say nothing of noise
     if not finite.any():
         rows = own
-        residuals = rows[1] - _values(expr, rows[0])
+        residuals = rows[1] - values(expr, rows[0])
         finite = np.isfinite(residuals)
     # The round's search settings, less the mean's own priors (they name the mean's outputs).
     noise_settings = replace(settings, regressor=settings.noise_regressor or settings.regressor, known=(), seeds=())
@@ -158,7 +158,7 @@ def fit_noise_model(expr: Expression, rows: Rows, own: Rows, settings: FitSettin
         return fit_mean(xa, za, noise_settings, random_state, max_time, val).expression
 
     floor = 1e-12 * max(float(np.var(own[1])), 1e-300)
-    return fit_noise(settings.noise_model, rows[0][finite], residuals[finite], search, _values, floor)
+    return fit_noise(settings.noise_model, rows[0][finite], residuals[finite], search, values, floor)
 
 
 def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: int,
@@ -234,7 +234,7 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
     for seed_expression in seeds:
         front.append(FrontEntry(refit_constants(seed_expression, x_s, t_s), 0))
     if seeds and val is not None:  # score them all alike on the held-out rows
-        front = [FrontEntry.scored(e.expression, 0, (_values(e.expression, val[0]) - val[1]) ** 2, e.criteria)
+        front = [FrontEntry.scored(e.expression, 0, (values(e.expression, val[0]) - val[1]) ** 2, e.criteria)
                  if math.isnan(e.error) else e for e in front]
     if front:
         for entry in front:
@@ -310,8 +310,8 @@ def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expressio
         shifted[columns, columns] += step
         shifted[columns, k + columns] -= step
         with torch.no_grad():
-            values = program(rows, torch.from_numpy(shifted)).numpy()
-        return ((values[:k] - values[k:]) / (2 * step[:, None])).T
+            shifted_values = program(rows, torch.from_numpy(shifted)).numpy()
+        return ((shifted_values[:k] - shifted_values[k:]) / (2 * step[:, None])).T
 
     start = np.asarray(expr.constants, dtype=np.float64)
     before = residual(start)
@@ -341,7 +341,7 @@ def _subsample(x: np.ndarray, t: np.ndarray, limit: Optional[int], rng: np.rando
 def mse(expr: Expression, rows: Optional[Rows]) -> float:
     if rows is None or not len(rows[1]):
         return math.nan
-    return float(np.mean((_values(expr, rows[0]) - rows[1]) ** 2))
+    return float(np.mean((values(expr, rows[0]) - rows[1]) ** 2))
 
 
 def has_pole(expr: Expression, box: Tuple[np.ndarray, np.ndarray], seed: int, samples: int = 4096) -> bool:
@@ -353,7 +353,7 @@ def has_pole(expr: Expression, box: Tuple[np.ndarray, np.ndarray], seed: int, sa
         return False
     points = np.random.default_rng(seed).uniform(box[0], box[1], (samples, len(box[0])))
     for d in denominators:
-        v = _values(d, points)
+        v = values(d, points)
         scale = np.nanmax(np.abs(v), initial=0.0)
         if not np.isfinite(v).all() or (v.min() < 0 < v.max()) or np.abs(v).min() <= 1e-6 * scale:
             return True
@@ -372,13 +372,14 @@ def compact(expr: Expression, rows: np.ndarray, scale: float) -> Expression:
         return expr
     try:
         parts = terms(candidate)
-        kept = [p for p in parts if np.nanmax(np.abs(_values(p, rows)), initial=0.0) > 1e-6 * scale]
+        kept = [p for p in parts if np.nanmax(np.abs(values(p, rows)), initial=0.0) > 1e-6 * scale]
         return total(kept, expr.n_inputs) if len(kept) < len(parts) else candidate
     except ExpressionError:  # a term sympy writes with a function that has no node form
         return candidate
 
 
-def _values(expr: Expression, rows: np.ndarray) -> np.ndarray:
+def values(expr: Expression, rows: np.ndarray) -> np.ndarray:
+    """``expr`` on the rows ``rows`` (M, D), in double precision: (M,)."""
     with torch.no_grad():
         return compile_expression(expr, 0)(torch.as_tensor(rows, dtype=torch.float64),
                                             torch.tensor(expr.constants, dtype=torch.float64)).numpy()
@@ -387,12 +388,12 @@ def _values(expr: Expression, rows: np.ndarray) -> np.ndarray:
 def squared_errors(candidates: Sequence[FrontEntry], rows: Rows) -> np.ndarray:
     """Each candidate's squared error on each of ``rows`` (x (N, D), t (N,)): (candidates, N), with
     inf where a prediction is not finite, so that such a candidate is never the best."""
-    errors = np.stack([(_values(e.expression, rows[0]) - rows[1]) ** 2 for e in candidates])
+    errors = np.stack([(values(e.expression, rows[0]) - rows[1]) ** 2 for e in candidates])
     return np.where(np.isfinite(errors), errors, np.inf)
 
 
 def _same_values(a: Expression, b: Expression, rows: np.ndarray) -> bool:
-    before, after = _values(a, rows), _values(b, rows)
+    before, after = values(a, rows), values(b, rows)
     finite = np.isfinite(before)
     return bool(np.array_equal(finite, np.isfinite(after)) and np.allclose(
         after[finite], before[finite], rtol=1e-9, atol=1e-12 * (1 + np.abs(before[finite]).max(initial=0))))
