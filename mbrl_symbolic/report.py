@@ -26,7 +26,8 @@ def noise_term(logvar: Expression, variables: Variables, digits: int = 4) -> str
 def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], variables: Variables,
            fit_rounds: int, digits: int = 4, fronts: Sequence[Sequence[Sequence[FrontEntry]]] = (),
            logvars: Sequence[Sequence[Expression]] = (),
-           held_out: Sequence[Sequence[Sequence[float]]] = ()) -> Dict[str, Any]:
+           held_out: Sequence[Sequence[Sequence[float]]] = (),
+           reward_laws: Sequence[Expression] = ()) -> Dict[str, Any]:
     """Every member's equations as text and LaTeX, with the elites marked, each output's
     candidates (``fronts[m][o]``) as size, held-out mean squared error and equation, and the noise
     models of a probabilistic ensemble (``equations.json``).
@@ -42,6 +43,9 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
         held_out: ``(inside, beyond)``, each ``[m][o]``: the laws' held-out mean squared errors on
             unseen rows among the fitted ones and on the rows beyond them (NaN: not held out), as
             ``held_out: {output: {inside, beyond}}`` (JSON null for NaN); empty: not shown.
+        reward_laws: per member, its reward law over the inputs and the next observation, which
+            ``members[m][-1]`` composes with the member's dynamics laws, as ``reward_law: {equation,
+            latex}``; empty: none.
     """
     entries = []
     for m, outputs in enumerate(members):
@@ -52,6 +56,9 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
             "equations": {str(e.lhs): str(e.rhs) for e in eqs},
             "latex": {sympy.latex(e.lhs): sympy.latex(e.rhs) for e in eqs},
         })
+        if reward_laws:
+            law = variables.reward_law(reward_laws[m], digits)
+            entries[-1]["reward_law"] = {"equation": str(law.rhs), "latex": sympy.latex(law.rhs)}
         if logvars:
             entries[-1]["noise"] = {str(eq.lhs): noise_term(lv, variables, digits) for eq, lv in zip(eqs, logvars[m])}
         if held_out:
@@ -81,7 +88,11 @@ def markdown(report: Dict[str, Any]) -> str:
     for entry in report["members"]:
         if entry["elite"]:
             lines += [f"## Member {entry['member']} (elite)", ""]
-            lines += [f"$$ {lhs} = {rhs} $$" for lhs, rhs in entry["latex"].items()]
+            law = entry.get("reward_law")
+            lines += [f"$$ {lhs} = {rhs} $$" for lhs, rhs in entry["latex"].items() if not (law and lhs == "reward")]
+            if law:  # the composed form repeats the dynamics laws; the law reads over their result
+                lines += [f"$$ reward = {law['latex']} $$", "- the reward of the next observation (the primed "
+                          "names) that this member's equations above predict"]
             lines += [f"- noise of {lhs}: `{term}`" for lhs, term in entry.get("noise", {}).items()]
             lines += [f"- held-out mean squared error of {lhs}: {_shown(e['inside'])} on unseen rows inside the data, "
                       f"{_shown(e['beyond'])} beyond it" for lhs, e in entry.get("held_out", {}).items()]

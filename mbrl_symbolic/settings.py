@@ -266,6 +266,13 @@ class VariablesConfig:
         "standardises itself and writes its equations in the environment's raw variables.", False)
     obs_process_fn: Optional[str] = _doc(
         "The wrapper's obs_process_fn, if any; the inputs are then named u_0, u_1, ... in equations.")
+    reward_over_next_state: bool = _doc(
+        "Whether a learned reward is searched over the next observation as well as [obs, act] (gymnasium's "
+        "rewards mostly depend on where a step ends: a forward speed, a position), and each member then puts "
+        "its own dynamics laws in for the next observation, so that the model still maps [obs, act] to the "
+        "reward and the planner scores the states it predicts; equations.md shows the reward over the next "
+        "observation. Needs the raw observation among the inputs (no obs_process_fn: otherwise the reward "
+        "is searched over the inputs alone). false: over [obs, act].", True)
 
     def __post_init__(self):
         if self.normalized_inputs:

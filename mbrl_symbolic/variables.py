@@ -91,6 +91,14 @@ class Variables:
             rhs = rhs.xreplace({f: sympy.Float(f, digits) for f in rhs.atoms(sympy.Float)})
         return sympy.Eq(lhs, rhs, evaluate=False)
 
+    def reward_law(self, expr: Expression, digits: int = 0) -> sympy.Eq:
+        """``reward = ...`` for a reward law over the inputs and the next observation (``name'``)."""
+        names = [*self.inputs, *(name + "'" for name in self.observations)]
+        rhs = to_sympy(expr, [sympy.Symbol(name, real=True) for name in names])
+        if digits:
+            rhs = rhs.xreplace({f: sympy.Float(f, digits) for f in rhs.atoms(sympy.Float)})
+        return sympy.Eq(sympy.Symbol("reward"), rhs, evaluate=False)
+
 
 def target_expressions(key: str, given: Mapping[str, Sequence[str]], variables: Variables, in_size: int
                        ) -> List[List[Expression]]:

@@ -1,16 +1,16 @@
 """Would a learned reward law hold the control cost if it saw the next state?
 
-With `overrides.learned_rewards=true` the model predicts the reward from the state and the action,
-like every other output. A MuJoCo locomotion reward is mostly the velocity reached over the step,
-a function of the *next* state, with a control cost in the actions beside it (HalfCheetah-v4:
-forward velocity - 0.1 sum(a^2)). From (s, a) the velocity part is only partly predictable, so its
+With `overrides.learned_rewards=true` and `dynamics_model.variables.reward_over_next_state=false`
+the model predicts the reward from the state and the action, like every other output (the default
+searches it over the next observation too, results section 21). A MuJoCo locomotion reward is
+mostly the velocity reached over the step, a function of the *next* state, with a control cost in
+the actions beside it (HalfCheetah-v4: forward velocity - 0.1 sum(a^2)). From (s, a) the velocity part is only partly predictable, so its
 error can swamp the control cost, and the law chosen "within noise" leaves the cost out (results
 section 19: the planner then sees no cost in large actions).
 
 For each environment, collect `--transitions` random-policy transitions and `--eval` others, hold
 out the shell as a round does, and search the reward with the plugin's own search
-(`fitting.fit_output`, the shipped regressor and selection) twice: on (s, a), as the model does
-today, and on (s, a, s') with the true next state (s' written n0, n1, ...). The second law is
+(`fitting.fit_output`, the shipped regressor and selection) twice: on (s, a), and on (s, a, s') with the true next state (s' written n0, n1, ...). The second law is
 scored twice: with the true next state, and with the next state a member would predict (s_k plus
 the searched law of observation k's change from (s, a), for each k the law reads: "predicted s'").
 Prints each law, its NMSE on the evaluation rows, and how much of the control cost it holds: the

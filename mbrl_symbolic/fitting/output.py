@@ -66,6 +66,10 @@ class FitSettings:
         multistep_windows: the most rollout windows that fine-tuning uses, which bounds its cost.
         delta: per observation output, whether it is a change of the observation (rollouts
             need it).
+        reward_over_next_state: ``variables.reward_over_next_state`` where it applies (a learned
+            reward, raw observations first among the inputs): the reward is searched over the inputs
+            and the next observation, then each member's dynamics laws are put in for the latter
+            (:func:`~mbrl_symbolic.fitting.round.fit_round`).
         noise_model: ``noise.model``'s value: ``constant``, ``heteroscedastic`` or ``auto`` to fit
             each output's log-variance on the residuals (:mod:`mbrl_symbolic.fitting.noise_model`);
             None: a deterministic model.
@@ -91,6 +95,7 @@ class FitSettings:
     multistep_iterations: int = _MULTISTEP.iterations
     multistep_windows: int = 256
     delta: Tuple[bool, ...] = ()
+    reward_over_next_state: bool = False
     noise_model: Optional[str] = None
     noise_regressor: Optional[omegaconf.DictConfig] = None
 

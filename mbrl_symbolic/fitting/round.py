@@ -16,7 +16,7 @@ import logging
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -54,7 +54,11 @@ class RoundResult:
             deterministic model).
         inside, beyond: ``[m][o]``, the chosen law's mean squared error on unseen rows among the
             fitted ones (out of bag) and on the rows beyond them (the shell; NaN unless
-            ``holdout`` is ``shell``), before its constants saw the shell.
+            ``holdout`` is ``shell``), before its constants saw the shell; a reward over the next
+            observation's, on the next observation the member's laws predict.
+        reward_laws: with ``settings.reward_over_next_state``, per member, the reward law over
+            ``[inputs, next observation]`` (inputs (D + obs)) that ``members[m][-1]`` composes with
+            the member's dynamics laws; empty otherwise.
         target_low, target_high, target_mean: per output (shape (out,)), over every member's
             finite rows.
         rows: finite training rows per member.
@@ -78,6 +82,7 @@ class RoundResult:
     dropped_rows: int
     time_bound_fits: int
     wall_s: float
+    reward_laws: List[Expression]
 
 
 def canonical_rows(x: np.ndarray, y: np.ndarray) -> Rows:
@@ -129,6 +134,29 @@ def shell_split(data: Sequence[Rows], fraction: float, inputs: Optional[int] = N
         kept = own[[r.tobytes() not in keys for r in own]]
         inner.append((kept[:, :width], kept[:, width:]))
     return inner, (shell[:, :width], shell[:, width:])
+
+
+def next_state_rows(x: np.ndarray, y: np.ndarray, delta: Sequence[bool]) -> np.ndarray:
+    """Inputs ``x`` (N, D) whose first columns are the observation, with the next observation
+    after them, from the observation targets ``y[:, :obs]`` (changes where ``delta``): (N, D + obs)."""
+    n = len(delta)
+    return np.concatenate([x, np.where(np.asarray(delta), x[:, :n] + y[:, :n], y[:, :n])], axis=1)
+
+
+def compose_reward(law: Expression, dynamics: Sequence[Expression], delta: Sequence[bool]) -> Expression:
+    """A reward ``law`` over ``[inputs (D), next observation (obs)]`` as an expression over the
+    inputs, with each next-observation input replaced by its observation output's expression
+    (plus the observation where the output is a change); an expression over the inputs alone
+    is returned over them unchanged."""
+    width = dynamics[0].n_inputs
+    if law.n_inputs not in (width, width + len(dynamics)) or len(delta) != len(dynamics):
+        raise ValueError(f"a reward law over {law.n_inputs} inputs cannot take {len(dynamics)} next-observation "
+                         f"laws over {width} inputs ({len(delta)} delta flags): it needs {width} or "
+                         f"{width + len(dynamics)} inputs and one flag per law")
+    inputs = [Expression((("var", j),), width) for j in range(width)]
+    following = [Expression((("add",), ("var", j)) + e.nodes, width) if d else e
+                 for j, (e, d) in enumerate(zip(dynamics, delta))]
+    return law.substitute_inputs(inputs + following) if law.n_inputs > width else law
 
 
 def fit_seed(seed: int, member: int, output: int, round_index: int) -> int:
@@ -190,7 +218,9 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
             (:func:`~mbrl_symbolic.fitting.output.whole_seconds`), so a round of many fits may
             overrun a tiny limit; never above the regressor's own ``max_time``.
         previous: the previous round's ``(expressions, held-out errors)``, each ``[member][output]``,
-            for ``settings.reuse_tolerance``.
+            for ``settings.reuse_tolerance``; with ``settings.reward_over_next_state``, the
+            reward's is its law over the inputs and the next observation (``reward_laws``; a
+            composed one is searched anew).
         backend: where the fits run (:mod:`mbrl_symbolic.backends`); serial by default.
         names: output names for the log and the progress bar.
         progress: a progress bar on the console; None shows it on an interactive terminal only.
@@ -211,9 +241,32 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
             raise ValueError(f"member {m} has no finite training transition: every row holds NaN or inf; "
                              "check the environment's observations and rewards.")
         finite_data.append((x[finite], y[finite]))
-    held_out = out_of_bag(finite_data)
-    search_data, inside, shell = finite_data, held_out, None
-    split = shell_split(finite_data, settings.shell_fraction, settings.shell_inputs) \
+    # With the reward over the next observation, every row carries it after its inputs; the
+    # reward's fits see all the columns, the observations' fits the inputs alone.
+    width = finite_data[0][0].shape[1]
+    reward = n_outputs - 1 if settings.reward_over_next_state else None
+    if reward is not None and (len(settings.delta) != reward or width < reward):
+        raise ValueError(f"reward_over_next_state needs the observation outputs first and the reward last, with a "
+                         f"delta flag per observation output and the observation among the {width} inputs; got "
+                         f"{n_outputs} outputs and {len(settings.delta)} flags")
+    rows_data = finite_data if reward is None else [(next_state_rows(x, y, settings.delta), y) for x, y in finite_data]
+
+    def cut(x: np.ndarray, o: int) -> np.ndarray:
+        return x if o == reward else x[:, :width]
+
+    output_settings = settings
+    if reward is not None:  # the user's reward equations, over the inputs, read over the wider rows
+        def wider(e: Optional[Expression]) -> Optional[Expression]:
+            return None if e is None else Expression(e.nodes, width + reward)
+
+        output_settings = replace(
+            settings, known=tuple(wider(e) if o == reward else e for o, e in enumerate(settings.known)),
+            seeds=tuple(tuple(map(wider, s)) if o == reward else s for o, s in enumerate(settings.seeds)))
+
+    held_out = out_of_bag(rows_data)
+    search_data, inside, shell = rows_data, held_out, None
+    split = shell_split(rows_data, settings.shell_fraction,
+                        width if settings.shell_inputs is None else settings.shell_inputs) \
         if settings.holdout == "shell" else None
     if split is not None:
         (search_data, shell), keys = split, {r.tobytes() for r in np.concatenate(split[1], axis=1)}
@@ -237,17 +290,20 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
     fits: List[List[Optional[OutputFit]]] = [[None] * n_outputs for _ in range(n_members)]
 
     def before(m: int, o: int) -> Optional[Tuple[Expression, float]]:
-        return None if previous is None else (previous[0][m][o], previous[1][m][o])
+        if previous is None or (o == reward and previous[0][m][o].n_inputs != width + reward):
+            return None  # a reward composed with last round's dynamics laws (a loaded file): searched anew
+        return previous[0][m][o], previous[1][m][o]
 
     def member_search(t: Optional[int], m: int, o: int) -> tuple:
         (x, y), (x_val, y_val) = search_data[m], inside[m]
-        beyond = None if shell is None else (shell[0], shell[1][:, o])
-        return (x, y[:, o], settings, fit_seed(seed, m, o, round_index), t, (x_val, y_val[:, o]), before(m, o), o,
-                beyond, symbols(m))
+        beyond = None if shell is None else (cut(shell[0], o), shell[1][:, o])
+        return (cut(x, o), y[:, o], output_settings, fit_seed(seed, m, o, round_index), t, (cut(x_val, o), y_val[:, o]),
+                before(m, o), o, beyond, symbols(m))
 
     def shared_search(t: Optional[int], k: int, o: int) -> tuple:
-        return (shared_rows[0], shared_rows[1][:, o], settings, fit_seed(seed, n_members + 1 + k, o, round_index), t,
-                None, None, o, (shell[0], shell[1][:, o]), symbols(k))
+        return (cut(shared_rows[0], o), shared_rows[1][:, o], output_settings,
+                fit_seed(seed, n_members + 1 + k, o, round_index), t, None, None, o, (cut(shell[0], o), shell[1][:, o]),
+                symbols(k))
 
     def symbols(search: int) -> Optional[str]:
         sets = settings.operator_sets
@@ -255,9 +311,11 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
 
     def settled(m: int, o: int) -> Optional[OutputFit]:
         """With shared searches: a member's fit that needs no search (a known output, a kept law)."""
-        (x, y), within, beyond = search_data[m], (inside[m][0], inside[m][1][:, o]), (shell[0], shell[1][:, o])
+        (x, y), within = search_data[m], (cut(inside[m][0], o), inside[m][1][:, o])
+        x, beyond = cut(x, o), (cut(shell[0], o), shell[1][:, o])
         if known[o]:
-            return fit_output(x, y[:, o], settings, fit_seed(seed, m, o, round_index), None, within, None, o, beyond)
+            return fit_output(x, y[:, o], output_settings, fit_seed(seed, m, o, round_index), None, within, None, o,
+                              beyond)
         if before(m, o) is None or settings.reuse_tolerance is None:
             return None
         return keep(before(m, o), (x, y[:, o]), within, beyond, settings.reuse_tolerance, settings.reuse_min_r2)
@@ -280,7 +338,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                 targets.append((-1, o))
             for m, row in enumerate(fits):  # to be chosen among the shared searches' candidates
                 if row[o] is None:
-                    row[o] = OutputFit(Expression.constant(0.0, search_data[m][0].shape[1]), [], math.nan)
+                    row[o] = OutputFit(Expression.constant(0.0, cut(search_data[m][0], o).shape[1]), [], math.nan)
     deadline = None if time_limit is None else start + time_limit
     results = run_jobs(specs, fit_output, backend, time_limit, deadline, f"symbolic fit {round_index + 1}", progress)
     searched: List[List[OutputFit]] = [[] for _ in range(n_outputs)]
@@ -297,12 +355,13 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         for o in range(n_outputs):
             if known[o]:
                 continue
-            own = [(x, y[:, o]) for x, y in finite_data]
+            own = [(cut(x, o), y[:, o]) for x, y in rows_data]
             if shell is None:
-                choose, within = [(x, y[:, o]) for x, y in inside], [None] * n_members
-            else:
-                choose, within = [(shell[0], shell[1][:, o])] * n_members, [(x, y[:, o]) for x, y in inside]
-            members = pool_output([row[o] for row in fits], own, choose, within, settings,
+                choose, within = [(cut(x, o), y[:, o]) for x, y in inside], [None] * n_members
+            else:  # one object for all members, which pooling scores once
+                choose = [(cut(shell[0], o), shell[1][:, o])] * n_members
+                within = [(cut(x, o), y[:, o]) for x, y in inside]
+            members = pool_output([row[o] for row in fits], own, choose, within, output_settings,
                                   fit_seed(seed, n_members, o, round_index), searched[o])
             refit.update((m, o) for m in members)
             taken += len(members)
@@ -313,14 +372,30 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         else:
             log.info("shared searches: %d per output on %d rows; %d of %d member fits chose among their candidates",
                      shared, len(shared_rows[1]), taken, n_fits)
+    if reward is not None:  # what the planner gets: the reward of each member's own next observation
+        for m, row in enumerate(fits):
+            composed = compose_reward(row[reward].expression, [f.expression for f in row[:reward]], settings.delta)
+            row[reward].inside = mse(composed, (inside[m][0][:, :width], inside[m][1][:, reward]))
+            if shell is not None:
+                row[reward].beyond = mse(composed, (shell[0][:, :width], shell[1][:, reward]))
     for m, o in sorted(refit):
-        fit, (x, y) = fits[m][o], finite_data[m]
-        refitted = refit_constants(fit.expression, x, y[:, o])
+        fit, (x, y) = fits[m][o], rows_data[m]
+        refitted = refit_constants(fit.expression, cut(x, o), y[:, o])
         fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
+    held_out = [(x[:, :width], y) for x, y in held_out]
+    inside = [(x[:, :width], y) for x, y in inside]
     all_y = np.concatenate([y for _, y in finite_data])
     if settings.multistep_horizon > 1:
         _tune_multistep(fits, finite_data, held_out, fixed[:len(settings.delta)], settings,
                         fit_seed(seed, n_members, n_outputs, round_index))
+    reward_laws: List[Expression] = []
+    if reward is not None:
+        for row in fits:
+            fit, dynamics = row[reward], [f.expression for f in row[:reward]]
+            reward_laws.append(fit.expression)
+            fit.expression = compose_reward(fit.expression, dynamics, settings.delta)
+            fit.front = [replace(e, expression=compose_reward(e.expression, dynamics, settings.delta))
+                         for e in fit.front]
     if settings.noise_model is not None:
         # On the final expressions' residuals, so every law's noise is its own (after pooling,
         # refits and multi-step tuning), on rows that fitted none of its constants.
@@ -367,6 +442,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                        reused=[[f.reused for f in row] for row in fits],
                        fit_seconds=[[f.seconds for f in row] for row in fits],
                        logvars=[[f.logvar for f in row] for row in fits] if settings.noise_model else [],
+                       reward_laws=reward_laws,
                        inside=[[f.inside for f in row] for row in fits],
                        beyond=[[f.beyond for f in row] for row in fits],
                        target_low=all_y.min(axis=0), target_high=all_y.max(axis=0), target_mean=all_y.mean(axis=0),

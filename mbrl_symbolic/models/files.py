@@ -61,8 +61,10 @@ class ModelFiles:
         persistence.write_model(pathlib.Path(save_dir), self.get_extra_state(), equations, markdown(equations))
         for entry in equations["members"]:
             if entry["elite"]:
+                shown = dict(entry["equations"], **({"reward": entry["reward_law"]["equation"]}
+                                                     if "reward_law" in entry else {}))
                 log.info("member %d equations: %s", entry["member"],
-                         "; ".join(f"{lhs} = {rhs}" for lhs, rhs in entry["equations"].items()))
+                         "; ".join(f"{lhs} = {rhs}" for lhs, rhs in shown.items()))
 
     def load(self, load_dir: Union[str, pathlib.Path]):
         """Loads a model written by :meth:`save`; raises :class:`ModelFileError` if it is unusable."""
@@ -85,10 +87,11 @@ class ModelFiles:
 
     def equation_report(self, digits: int = 4) -> Dict[str, Any]:
         """Every member's equations (text and LaTeX) and the elites, as written to ``equations.json``,
-        with each output's held-out errors inside and beyond the fitted rows when this process
-        fitted the model (a loaded model file does not hold them)."""
+        with each output's held-out errors inside and beyond the fitted rows and each member's reward
+        law over the next observation when this process fitted the model (a loaded model file holds
+        neither: its reward is the composed expression)."""
         self._ensure_fitted()
         last = self.last_round
         held_out = () if last is None else (last.inside, last.beyond)
         return report(self.expressions(), self.elite_models, self.variables, self.fit_rounds, digits,
-                      self.fronts, self.noise_expressions(), held_out)
+                      self.fronts, self.noise_expressions(), held_out, () if last is None else last.reward_laws)

@@ -135,7 +135,9 @@ def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size:
         g.reuse.tolerance, g.reuse.min_r2,
         known=tuple(k[0] if k else None for k in known), refit_known=g.priors.known_mode == groups.KnownMode.refit,
         seeds=tuple(map(tuple, seeds)), multistep_horizon=g.multistep.horizon,
-        multistep_iterations=g.multistep.iterations, delta=tuple(variables.delta), noise_model=noise,
+        multistep_iterations=g.multistep.iterations, delta=tuple(variables.delta),
+        reward_over_next_state=g.variables.reward_over_next_state and variables.learned_rewards and observed,
+        noise_model=noise,
         noise_regressor=None if noise is None else _smaller(regressor))
 
 

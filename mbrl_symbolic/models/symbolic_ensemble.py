@@ -156,7 +156,11 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
         if self._backend is None:
             b = self.groups.backend
             self._backend = make_backend(b.name.value, b.n_jobs, b.ray_address)
-        previous = (self.expressions(), self.errors) if self.errors else None
+        previous = None
+        if self.errors:  # a reward over the next observation is reused as its law over it
+            laws = self.last_round.reward_laws if self.last_round is not None else []
+            previous = ([row[:-1] + [laws[m]] if laws else row for m, row in enumerate(self.expressions())],
+                        self.errors)
         names = [str(e.lhs) for e in self.variables.equations(self.expressions()[0])]
         result = fit_round(data, self.settings, seed=self.seed, round_index=self.fit_rounds,
                            time_limit=self.fit_time_limit, previous=previous, backend=self._backend, names=names)
