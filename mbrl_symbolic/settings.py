@@ -133,6 +133,11 @@ class SelectionConfig:
         "search uses allowed_symbols (the default: measured, fmin,fmax cost the toy's reward law in one seed "
         "of three; on Hopper-v4 with paired_se they raised the median episode in 2 of 2 seeds, 154 and 178 "
         "against 51 and 81, with first rounds twice as long: docs/results.md section 18).")
+    refit_candidates: bool = _doc(
+        "Before the choice, refit every candidate's constants on the rows its search saw, so that each is "
+        "judged on the held-out rows as it would be used (the chosen law's constants are refitted anyway); "
+        "a search's few local-search steps per evaluation leave a law's constants short, and a law with the "
+        "right form then loses to a larger local fit. false: candidates keep the search's constants.", True)
     shell_fraction: float = _doc(
         "The fraction of the distinct rows that form the shell (with fewer than 3 such rows a round uses "
         "out_of_bag).", 0.2)

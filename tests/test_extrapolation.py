@@ -12,6 +12,7 @@ from mbrl_symbolic import ConfigError, SymbolicEnsemble
 from mbrl_symbolic.evaluation import DataSupport
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings, OutputFit, canonical_rows, fit_round, refit_constants
+from mbrl_symbolic.fitting.output import fit_mean
 from mbrl_symbolic.fitting.pooling import pool_output
 from mbrl_symbolic.fitting.round import shell_split
 from mbrl_symbolic.parsing import parse
@@ -186,3 +187,39 @@ def test_a_round_refits_every_chosen_law_on_all_the_members_rows_after_pooling()
         # Its constants are the least-squares ones on all the member's rows, the shell's included.
         np.testing.assert_allclose(refit_constants(law, x_m, y_m[:, 0]).constants, law.constants, rtol=1e-6)
         assert 0 < result.beyond[m][0] < 0.01  # the law's error on the shell before that refit
+
+
+class LawAndLocalFit:
+    """A regressor for the test below: its front is the toy reward's law with the envelope's rate
+    off (0.2 for 1/3), as a search with few local-search steps leaves it, and a local fit with a
+    quadratic envelope; each one's linear constants are least squares on the rows it is given."""
+
+    def __init__(self, random_state=None):
+        self.random_state = random_state
+
+    def fit(self, X, y, eval_set=None):
+        z = X[:, 0]
+        forms = {"cos(6.283*z)*exp(0.2*abs(z))": [np.cos(6.283 * z) * np.exp(0.2 * np.abs(z))],
+                 "cos(6.283*z)*({}+{}*abs(z)+{}*z**2)": [np.cos(6.283 * z) * p for p in (1, np.abs(z), z**2)]}
+        self.front_ = []
+        for form, columns in forms.items():
+            coef = np.linalg.lstsq(np.stack(columns + [np.ones_like(z)], axis=1), y, rcond=None)[0]
+            text = (f"{coef[0]}*{form}" if len(columns) == 1 else form.format(*coef[:-1])) + f" + {coef[-1]}"
+            self.front_.append(FrontEntry(parse(text, ["z"]), 0))
+        self.expression_ = self.front_[-1].expression
+        return self
+
+
+@pytest.mark.parametrize("refit, law", [(False, False), (True, True)])
+def test_candidates_are_judged_with_refitted_constants(refit, law):
+    # r = cos(2 pi s) exp(|s| / 3), fitted on |s| < 1.73 and judged on 1.8 < |s| < 2.6. With the
+    # search's constants the law loses to the local fit beyond the data; refitted, it is exact there.
+    rng = np.random.default_rng(0)
+    s = rng.uniform(-1, 1, 400)
+    s = (s - s.mean()) / s.std()  # the search's standardised inputs are then s itself
+    far = rng.uniform(1.8, 2.6, 100) * rng.choice([-1, 1], 100)
+    reward = lambda v: np.cos(2 * np.pi * v) * np.exp(np.abs(v) / 3)  # noqa: E731
+    settings = FitSettings(regressor={"_target_": "test_extrapolation.LawAndLocalFit"}, refit_candidates=refit)
+    fit = fit_mean(s[:, None], reward(s), settings, 0, held_out=(far[:, None], reward(far)))
+    assert (not any(node == ("exp",) for node in fit.expression.nodes)) == (not law)
+    assert (fit.error < 1e-12) == law, fit.error

@@ -39,11 +39,12 @@ class FitSettings:
 
     Attributes:
         regressor: the regressor's Hydra node (see :mod:`mbrl_symbolic.regressors`).
-        selection, holdout, shell_fraction, pool, pole_margin: ``selection.rule`` (a
-            :func:`~mbrl_symbolic.front.select_from_front` rule), ``selection.holdout``
+        selection, holdout, shell_fraction, pool, pole_margin, refit_candidates: ``selection.rule``
+            (a :func:`~mbrl_symbolic.front.select_from_front` rule), ``selection.holdout``
             (:func:`~mbrl_symbolic.fitting.round.shell_split`), ``selection.shell_fraction``,
-            ``selection.pool`` (:mod:`mbrl_symbolic.fitting.pooling`) and ``selection.pole_margin``
-            (:func:`has_pole`; None keeps every candidate).
+            ``selection.pool`` (:mod:`mbrl_symbolic.fitting.pooling`), ``selection.pole_margin``
+            (:func:`has_pole`; None keeps every candidate) and ``selection.refit_candidates``
+            (:func:`fit_mean`).
         shell_inputs: the leading inputs (the observations) whose distance from the data's centre
             defines the shell; None: all inputs.
         shared_searches: with the shell held out, run this many searches per output on all
@@ -96,6 +97,7 @@ class FitSettings:
     multistep_windows: int = 256
     delta: Tuple[bool, ...] = ()
     reward_over_next_state: bool = False
+    refit_candidates: bool = _SELECTION.refit_candidates
     noise_model: Optional[str] = None
     noise_regressor: Optional[omegaconf.DictConfig] = None
 
@@ -175,9 +177,11 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
     known expression if there is one (constants refitted if ``settings.refit_known``), else the
     previous round's ``(expression, held-out error)`` if :func:`reuse` keeps it, else one search.
     When the regressor returns candidates (``front_``), each is put in raw inputs and compact
-    canonical form, the user's seed expressions for this output join them, and one is chosen by
-    ``settings.selection`` on the sizes a reader sees, passing over candidates with poles. A search
-    uses the regressor's ``allowed_symbols``, or ``symbols`` where given.
+    canonical form (with ``settings.refit_candidates`` and held-out rows, its constants refitted on
+    the search's rows and its held-out error measured again), the user's seed expressions for this
+    output join them, and one is chosen by ``settings.selection`` on the sizes a reader sees,
+    passing over candidates with poles. A search uses the regressor's ``allowed_symbols``, or
+    ``symbols`` where given.
 
     With rows ``beyond`` the ones of ``x`` (the shell of :func:`~mbrl_symbolic.fitting.round.shell_split`),
     those take the held-out rows' part in the search, the reuse and the choice; the round refits
@@ -233,6 +237,11 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
 
     front = [FrontEntry(raw(e.expression), 0, e.error * t_std**2, e.se * t_std**2, e.criteria)
              for e in getattr(estimator, "front_", [])]
+    if settings.refit_candidates and val is not None:
+        # Operon's few local-search steps per evaluation leave constants short of their optimum,
+        # and the chosen law's constants are refitted anyway: each candidate is judged refitted.
+        front = [FrontEntry.scored(refitted, 0, (values(refitted, val[0]) - val[1]) ** 2, e.criteria)
+                 for e in front for refitted in [refit_constants(e.expression, x_s, t_s)]]
     seeds = settings.seeds[output] if output < len(settings.seeds) else ()
     if seeds and not front:  # a regressor without candidates: its own result is one
         front = [FrontEntry(raw(fitted_expression(estimator)), 0)]

@@ -137,6 +137,7 @@ def fit_settings(regressor: omegaconf.DictConfig, variables: Variables, in_size:
         seeds=tuple(map(tuple, seeds)), multistep_horizon=g.multistep.horizon,
         multistep_iterations=g.multistep.iterations, delta=tuple(variables.delta),
         reward_over_next_state=g.variables.reward_over_next_state and variables.learned_rewards and observed,
+        refit_candidates=g.selection.refit_candidates,
         noise_model=noise,
         noise_regressor=None if noise is None else _smaller(regressor))
 
