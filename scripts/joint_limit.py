@@ -3,7 +3,8 @@ joint limit (the slider's range |x| <= 1) with and without the hinge operators `
 
 Input: the run folder of a stock PETS run on `pets_inv_pendulum` (its `replay_buffer.npz`, saved
 by `pets.train` at every training round). Part 1 lists the terminal transitions in that buffer
-(cart position and pole angle) and the cart positions of the run's random transitions, collected
+(cart position and pole angle), how many of the buffer's rows at the rail the held-out shell
+(`selection.holdout=shell`) takes, and the cart positions of the run's random transitions, collected
 again as `pets.train` collected them (its seed and `initial_exploration_steps`). Part 2 refits the symbolic model on the whole buffer once per
 operator set, then scores each model's one-step prediction against MuJoCo itself: states drawn
 uniformly in the buffer's 5-95 % box with the cart put in a band of positions (moving towards the
@@ -25,12 +26,14 @@ import omegaconf
 import torch
 
 import _common
+from mbrl_symbolic.fitting.round import shell_split
 
 # The shipped operator set as it is, and with the hinge operators added to it.
 SYMBOLS = {"default": "", "default+fmin,fmax": ",fmin,fmax"}
 BANDS = [(-0.1, 0.1), (0.8, 0.9), (0.9, 0.97), (0.97, 1.0), (0.99, 1.01)]
 OBS = ["x", "theta", "x_dot", "theta_dot"]
 FIELDS = ["symbols", "x_low", "x_high", "output", "nmse", "train_s"]
+RAIL = 0.95  # |x| from which the cart is at the slider's end (its range is |x| <= 1)
 
 
 def parse_args() -> argparse.Namespace:
@@ -79,6 +82,17 @@ def main() -> None:
     cfg = _common.compose(["overrides=pets_inv_pendulum", f"seed={run_cfg.seed}", "device=cpu"])
     random_x = _common.random_data(cfg, n_random, int(run_cfg.seed))[3].get_all().obs[:, 0]
     print(f"the run's {n_random} random transitions: cart position in [{random_x.min():.2f}, {random_x.max():.2f}]")
+    # The rows at the rail lie at the data's edge, where the held-out shell is: no search sees
+    # those. While the buffer has not wrapped (its first rows are still the random ones), its
+    # first rows are each round's data; else only the whole buffer is counted.
+    x = np.concatenate([stored["obs"], stored["action"]], axis=1)
+    in_order = len(random_x) == n_random and np.allclose(x[:n_random, 0], random_x)
+    for n in range(n_random, len(x) + 1, int(run_cfg.overrides.freq_train_model)) if in_order else [len(x)]:
+        _, (shell_x, _) = shell_split([(x[:n], (stored["next_obs"] - stored["obs"])[:n])],
+                                      float(run_cfg.dynamics_model.selection.shell_fraction), inputs=len(OBS))
+        print(f"{'the round on' if in_order else 'the whole buffer,'} {n} transitions: "
+              f"{int((np.abs(x[:n, 0]) >= RAIL).sum())} with the cart at the rail (|x| >= {RAIL}), "
+              f"{int((np.abs(shell_x[:, 0]) >= RAIL).sum())} of them in the held-out shell ({len(shell_x)} rows)")
 
     box_low, box_high = np.percentile(stored["obs"], 5, axis=0), np.percentile(stored["obs"], 95, axis=0)
     rows, table = [], []

@@ -9,7 +9,8 @@ from conftest import random_trees
 from mbrl_symbolic.algebra import from_sympy, simplified, size, to_sympy
 from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression
-from mbrl_symbolic.fitting import compact
+from mbrl_symbolic.fitting import compact, without_negligible_constants
+from mbrl_symbolic.parsing import parse
 
 X = sympy.symbols("x0:3")
 
@@ -63,6 +64,21 @@ def test_terms_below_the_search_resolution_are_pruned():
     assert to_sympy(compact(e, rows, scale=0.5), X) == X[0] + 0.02 * X[1]
     kept = Expression((("add",), ("var", 0), ("const", 1e-3)), 3)  # 1e-3 is not negligible at scale 0.5
     assert to_sympy(compact(kept, rows, scale=0.5), X) == X[0] + 1e-3
+
+
+@pytest.mark.parametrize("fitted, law, constants", [
+    # the leftovers of a refit next to the toy's reward law: dropped, the law's three constants stay
+    ("-1.0*exp(3.6e-8*s + abs(0.3333*s - 2.8e-8))*sin(6.283*s - 1.571) + 5.7e-9",
+     "-exp(abs(s/3))*sin(6.283185307179586*s - 1.5707963267948966)", 3),
+    # a small constant that the rows resolve: kept
+    ("s + 1e-5", "s + 1e-5", 1),
+])
+def test_constants_the_rows_cannot_tell_from_zero_are_dropped(fitted, law, constants):
+    rows = np.random.default_rng(2).uniform(-4, 4, (300, 1))
+    target = _values(parse(law, ["s"]), rows)
+    pruned = without_negligible_constants(parse(fitted, ["s"]), rows, target)
+    assert len(pruned.constants) == constants
+    np.testing.assert_allclose(_values(pruned, rows), target, rtol=0, atol=1e-9 * np.abs(target).max())
 
 
 def test_a_divisor_that_crosses_zero_in_the_planners_box_is_a_pole():

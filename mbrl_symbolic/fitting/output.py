@@ -239,9 +239,11 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
              for e in getattr(estimator, "front_", [])]
     if settings.refit_candidates and val is not None:
         # Operon's few local-search steps per evaluation leave constants short of their optimum,
-        # and the chosen law's constants are refitted anyway: each candidate is judged refitted.
+        # and the chosen law's constants are refitted anyway: each candidate is judged refitted,
+        # without the constants that refit leaves at zero (so members that share it share its form).
         front = [FrontEntry.scored(refitted, 0, (values(refitted, val[0]) - val[1]) ** 2, e.criteria)
-                 for e in front for refitted in [refit_constants(e.expression, x_s, t_s)]]
+                 for e in front
+                 for refitted in [without_negligible_constants(refit_constants(e.expression, x_s, t_s), x_s, t_s)]]
     seeds = settings.seeds[output] if output < len(settings.seeds) else ()
     if seeds and not front:  # a regressor without candidates: its own result is one
         front = [FrontEntry(raw(fitted_expression(estimator)), 0)]
@@ -343,6 +345,41 @@ def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expressio
     if not np.isfinite(after).all() or after @ after >= before @ before:
         return expr
     return expr.with_constants(fit.x.tolist())
+
+
+def without_negligible_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expression:
+    """``expr`` without the constants that its fit to ``t`` (N,) on ``x`` (N, D) cannot tell from
+    zero, e.g. the ``3.6e-8`` and ``5.7e-9`` that a refit leaves in
+    ``exp(3.6e-8 s + |0.3333 s - 2.8e-8|) sin(6.283 s - 1.571) + 5.7e-9``, which then reads
+    ``exp(|0.3333 s|) sin(6.283 s - 1.571)``. A constant is a candidate when setting it alone to
+    zero moves the law's values on the rows by at most 1e-4 of the target's standard deviation.
+    The candidates are set to zero together, and only if the mean squared error on the rows grows
+    by at most 1e-12 of the target's variance (round-off, whatever the noise), so a small
+    constant that the data resolve stays, and members that share a law keep one form; the law is
+    then put in compact form and its other constants refitted."""
+    k, scale = len(expr.constants), float(np.std(t)) if len(t) else 0.0
+    if k == 0 or len(t) < 2 or not scale > 0:
+        return expr
+    program = compile_expression(expr, 0)
+    rows = torch.as_tensor(x, dtype=torch.float64)
+    start = np.asarray(expr.constants, dtype=np.float64)
+    each = np.repeat(start[:, None], k, axis=1)
+    each[np.arange(k), np.arange(k)] = 0.0  # column j: the law with constant j set to zero
+    with np.errstate(all="ignore"), torch.no_grad():
+        base = program(rows, torch.from_numpy(start)).numpy()
+        moved = np.abs(program(rows, torch.from_numpy(each)).numpy() - base)
+    moved = np.where(np.isfinite(moved), moved, np.inf).max(axis=1)
+    negligible = (start != 0.0) & (moved <= 1e-4 * scale)
+    if not negligible.any() or not np.isfinite(base).all():
+        return expr
+    zeroed = expr.with_constants(np.where(negligible, 0.0, start).tolist())
+    before, after = base - t, values(zeroed, x) - t
+    if not np.isfinite(after).all() or after @ after > before @ before + 1e-12 * len(t) * scale**2:
+        return expr
+    pruned = compact(zeroed, x, scale)
+    if len(pruned.constants) >= k:  # no node form without them: the law stays as it is
+        return expr
+    return refit_constants(pruned, x, t)
 
 
 def _subsample(x: np.ndarray, t: np.ndarray, limit: Optional[int], rng: np.random.Generator) -> Rows:
