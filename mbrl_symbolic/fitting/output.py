@@ -240,7 +240,8 @@ def fit_mean(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: 
     if settings.refit_candidates and val is not None:
         # Operon's few local-search steps per evaluation leave constants short of their optimum,
         # and the chosen law's constants are refitted anyway: each candidate is judged refitted,
-        # without the constants that refit leaves at zero (so members that share it share its form).
+        # without the constants its rows cannot tell from zero (here, so that the members that
+        # choose it share its form).
         front = [FrontEntry.scored(refitted, 0, (values(refitted, val[0]) - val[1]) ** 2, e.criteria)
                  for e in front
                  for refitted in [without_negligible_constants(refit_constants(e.expression, x_s, t_s), x_s, t_s)]]
@@ -355,8 +356,8 @@ def without_negligible_constants(expr: Expression, x: np.ndarray, t: np.ndarray)
     zero moves the law's values on the rows by at most 1e-4 of the target's standard deviation.
     The candidates are set to zero together, and only if the mean squared error on the rows grows
     by at most 1e-12 of the target's variance (round-off, whatever the noise), so a small
-    constant that the data resolve stays, and members that share a law keep one form; the law is
-    then put in compact form and its other constants refitted."""
+    constant that the data resolve stays; the law is then put in compact form and its other
+    constants refitted."""
     k, scale = len(expr.constants), float(np.std(t)) if len(t) else 0.0
     if k == 0 or len(t) < 2 or not scale > 0:
         return expr
@@ -368,15 +369,15 @@ def without_negligible_constants(expr: Expression, x: np.ndarray, t: np.ndarray)
     with np.errstate(all="ignore"), torch.no_grad():
         base = program(rows, torch.from_numpy(start)).numpy()
         moved = np.abs(program(rows, torch.from_numpy(each)).numpy() - base)
-    moved = np.where(np.isfinite(moved), moved, np.inf).max(axis=1)
-    negligible = (start != 0.0) & (moved <= 1e-4 * scale)
-    if not negligible.any() or not np.isfinite(base).all():
-        return expr
-    zeroed = expr.with_constants(np.where(negligible, 0.0, start).tolist())
-    before, after = base - t, values(zeroed, x) - t
+        moved = np.where(np.isfinite(moved), moved, np.inf).max(axis=1)
+        negligible = (start != 0.0) & (moved <= 1e-4 * scale)
+        if not negligible.any() or not np.isfinite(base).all():
+            return expr
+        zeroed = np.where(negligible, 0.0, start)
+        before, after = base - t, program(rows, torch.from_numpy(zeroed)).numpy() - t
     if not np.isfinite(after).all() or after @ after > before @ before + 1e-12 * len(t) * scale**2:
         return expr
-    pruned = compact(zeroed, x, scale)
+    pruned = compact(expr.with_constants(zeroed.tolist()), x, scale)
     if len(pruned.constants) >= k:  # no node form without them: the law stays as it is
         return expr
     return refit_constants(pruned, x, t)
