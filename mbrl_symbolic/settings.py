@@ -137,7 +137,8 @@ class SelectionConfig:
         "Before the choice, refit every candidate's constants on the rows its search saw, so that each is "
         "judged on the held-out rows as it would be used (the chosen law's constants are refitted anyway); "
         "a search's few local-search steps per evaluation leave a law's constants short, and a law with the "
-        "right form then loses to a larger local fit. false: candidates keep the search's constants.", True)
+        "right form then loses to a larger local fit; constants the refit cannot tell from zero are then removed "
+        "(docs/results.md section 23). false: candidates keep the search's constants and terms.", True)
     shell_fraction: float = _doc(
         "The fraction of the distinct rows that form the shell (with fewer than 3 such rows a round uses "
         "out_of_bag).", 0.2)
