@@ -118,7 +118,8 @@ class SelectionConfig:
     holdout: Holdout = _doc(
         "shell: the rows whose observations lie farthest from the data's centre (shell_fraction of them) are "
         "held out of the search, which stops and chooses on them, so the chosen law must hold beyond the rows "
-        "it was fitted on; its constants are then refitted on all the member's rows. out_of_bag: the rows "
+        "it was fitted on; its constants are then refitted on all the member's rows (a Huber loss, so that the "
+        "few rows a law cannot describe, such as a joint limit's, do not pull it off the rest). out_of_bag: the rows "
         "other members drew, interleaved with the member's own.", Holdout.shell)
     pool: bool = _doc(
         "Each member chooses among every member's candidates for an output (on its own held-out rows, constants "

@@ -4,7 +4,8 @@ joint limit (the slider's range |x| <= 1) with and without the hinge operators `
 Input: the run folder of a stock PETS run on `pets_inv_pendulum` (its `replay_buffer.npz`, saved
 by `pets.train` at every training round). Part 1 lists the terminal transitions in that buffer
 (cart position and pole angle), how many of the buffer's rows at the rail the held-out shell
-(`selection.holdout=shell`) takes, and the cart positions of the run's random transitions, collected
+(`selection.holdout=shell`) takes, how far the rail's rows pull a linear law of each velocity
+fitted by least squares, and the cart positions of the run's random transitions, collected
 again as `pets.train` collected them (its seed and `initial_exploration_steps`). Part 2 refits the symbolic model on the whole buffer once per
 operator set, then scores each model's one-step prediction against MuJoCo itself: states drawn
 uniformly in the buffer's 5-95 % box with the cart put in a band of positions (moving towards the
@@ -93,6 +94,17 @@ def main() -> None:
         print(f"{'the round on' if in_order else 'the whole buffer,'} {n} transitions: "
               f"{int((np.abs(x[:n, 0]) >= RAIL).sum())} with the cart at the rail (|x| >= {RAIL}), "
               f"{int((np.abs(shell_x[:, 0]) >= RAIL).sum())} of them in the held-out shell ({len(shell_x)} rows)")
+
+    # What the rail's rows do to a law without a rail when its constants are fitted by least
+    # squares on every row: each velocity's linear law, fitted with and without them, scored on the rest.
+    free = np.abs(stored["next_obs"][:, 0]) < RAIL
+    design = np.concatenate([x, np.ones((len(x), 1))], axis=1)
+    for j in (2, 3):
+        target = stored["next_obs"][:, j]
+        nmse = [np.mean((design[free] @ np.linalg.lstsq(design[rows], target[rows], rcond=None)[0] - target[free]) ** 2)
+                / target[free].var() for rows in (free, np.ones(len(x), bool))]
+        print(f"{OBS[j]}' by a linear law, NMSE on the {int(free.sum())} rows away from the rail: "
+              f"{nmse[0]:.1e} fitted on them, {nmse[1]:.1e} fitted on all {len(x)} rows")
 
     box_low, box_high = np.percentile(stored["obs"], 5, axis=0), np.percentile(stored["obs"], 95, axis=0)
     rows, table = [], []

@@ -12,7 +12,7 @@ from mbrl_symbolic import ConfigError, SymbolicEnsemble
 from mbrl_symbolic.evaluation import DataSupport
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings, OutputFit, canonical_rows, fit_round, refit_constants
-from mbrl_symbolic.fitting.output import fit_mean
+from mbrl_symbolic.fitting.output import fit_mean, values
 from mbrl_symbolic.fitting.pooling import pool_output
 from mbrl_symbolic.fitting.round import shell_split
 from mbrl_symbolic.parsing import parse
@@ -184,7 +184,7 @@ def test_a_round_refits_every_chosen_law_on_all_the_members_rows_after_pooling()
     for m, (x_m, y_m) in enumerate(data):
         law = result.members[m][0]
         assert any(node == ("sin",) for node in law.nodes)
-        # Its constants are the least-squares ones on all the member's rows, the shell's included.
+        # Its constants are the refit's on all the member's rows, the shell's included.
         np.testing.assert_allclose(refit_constants(law, x_m, y_m[:, 0]).constants, law.constants, rtol=1e-6)
         assert 0 < result.beyond[m][0] < 0.01  # the law's error on the shell before that refit
 
@@ -223,3 +223,23 @@ def test_candidates_are_judged_with_refitted_constants(refit, law):
     fit = fit_mean(s[:, None], reward(s), settings, 0, held_out=(far[:, None], reward(far)))
     assert (not any(node == ("exp",) for node in fit.expression.nodes)) == (not law)
     assert (fit.error < 1e-12) == law, fit.error
+
+
+def test_rows_at_a_rail_do_not_pull_a_laws_constants_off_the_rows_it_describes():
+    # A cart (position, force) that moves freely, x' = x + 0.1 u, except at its rail, where x' = 1.
+    # The rail's rows lie in the shell, so the search finds the free law on the rest; the round's
+    # refit on all rows then must not trade the free rows' error for the rail's.
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.uniform(-1, 0.9, (380, 2)), rng.uniform([0.97, 0.2], [1.0, 1.0], (20, 2))])
+    y = np.where(np.arange(400) < 380, x[:, 0] + 0.1 * x[:, 1], 1.0)[:, None]
+    index = rng.integers(0, 400, (3, 400))
+    data = [canonical_rows(x[i], y[i]) for i in index]
+    result = fit_round(data, FitSettings(regressor=SINDY_LINEAR, holdout="shell", shell_inputs=1, pool=True),
+                       seed=0, round_index=0)
+    free = x[:380], y[:380, 0]
+    variance = float(np.var(free[1]))
+    squares = np.linalg.lstsq(np.c_[x, np.ones(400)], y[:, 0], rcond=None)[0]  # the same law by least squares
+    assert np.mean((np.c_[free[0], np.ones(380)] @ squares - free[1]) ** 2) > 1e-5 * variance
+    for m in range(3):
+        law = result.members[m][0]
+        assert np.mean((values(law, free[0]) - free[1]) ** 2) < 1e-7 * variance, law

@@ -303,10 +303,22 @@ def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out
     return None
 
 
+# Huber's threshold in robust standard deviations of a law's residuals: at 3 it loses under 1 % of
+# least squares' efficiency under Gaussian noise; the floor, as a fraction of the target's standard
+# deviation, counts every residual of a law that is exact to round-off in full.
+HUBER_SCALE, HUBER_FLOOR = 3.0, 1e-3
+
+
 def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expression:
-    """``expr`` with its constants refitted to ``t`` (N,) on ``x`` (N, D) by least squares
-    (scipy's trust-region reflective method from the current values, at most 50 evaluations), or ``expr``
-    itself when that does not lower the squared error or leaves a non-finite prediction."""
+    """``expr`` with its constants refitted to ``t`` (N,) on ``x`` (N, D), or ``expr`` itself when
+    that does not lower the loss or leaves a non-finite prediction. The loss is Huber's (scipy's
+    trust-region reflective least squares from the current values, at most 50 evaluations): squared
+    for residuals up to ``HUBER_SCALE`` robust standard deviations of ``expr``'s own residuals
+    (1.4826 x their median absolute value, at least ``HUBER_FLOOR`` of the target's), linear beyond.
+    A few rows that the law cannot describe, such as a joint limit's or a contact's, then no longer
+    pull its constants away from the rows it does describe (under squares, InvertedPendulum's 3-7 %
+    of rows at its rail made a linear velocity law's error on the others 90-22,000x larger:
+    docs/results.md section 24); where every residual is within the scale, the fit is least squares."""
     k = len(expr.constants)
     if k == 0 or len(t) < 1:
         return expr
@@ -334,16 +346,25 @@ def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expressio
     before = residual(start)
     if not np.isfinite(before).all():
         return expr
+    scale = max(HUBER_SCALE * 1.4826 * float(np.median(np.abs(before))), HUBER_FLOOR * float(np.std(target.numpy())))
+    if not scale > 0:  # the law is exact on rows of one value: nothing to refit
+        return expr
+
+    def loss(r: np.ndarray) -> float:
+        a = np.abs(r) / scale
+        return float(np.sum(np.where(a <= 1, a * a, 2 * a - 1)))
+
     try:
         # From a law that still holds this converges in a few steps; the cap bounds a round's cost
         # where it does not (each step costs a Jacobian of all rows). Trust-region reflective, not
         # "lm": scipy 1.17's MINPACK gives other steps from the same residuals and Jacobian from
         # one call to the next, so on an ill-conditioned law the same rows gave other constants.
-        fit = scipy.optimize.least_squares(residual, start, jac=jacobian, method="trf", max_nfev=50)
+        fit = scipy.optimize.least_squares(residual, start, jac=jacobian, method="trf", max_nfev=50, loss="huber",
+                                           f_scale=scale)
     except (ValueError, np.linalg.LinAlgError):
         return expr
     after = residual(fit.x)
-    if not np.isfinite(after).all() or after @ after >= before @ before:
+    if not np.isfinite(after).all() or loss(after) >= loss(before):
         return expr
     return expr.with_constants(fit.x.tolist())
 
