@@ -6,8 +6,9 @@ by `pets.train` at every training round). Part 1 lists the terminal transitions 
 (cart position and pole angle), how many of the buffer's rows at the rail the held-out shell
 (`selection.holdout=shell`) takes, how far the rail's rows pull a linear law of each velocity
 fitted by least squares, and the cart positions of the run's random transitions, collected
-again as `pets.train` collected them (its seed and `initial_exploration_steps`). Part 2 refits the symbolic model on the whole buffer once per
-operator set, then scores each model's one-step prediction against MuJoCo itself: states drawn
+again as `pets.train` collected them (its seed and `initial_exploration_steps`). Part 2 takes the
+run's own model as its last round left it (`saved`) and refits the symbolic model on the whole
+buffer once per operator set, then scores each model's one-step prediction against MuJoCo itself: states drawn
 uniformly in the buffer's 5-95 % box with the cart put in a band of positions (moving towards the
 rail outside the middle band), a uniform random force, the true next state from `env.step`. The
 score is the mean squared error of each observation's change, median over the members, divided by
@@ -27,10 +28,12 @@ import omegaconf
 import torch
 
 import _common
+from mbrl_symbolic.envs import make_env
 from mbrl_symbolic.fitting.round import shell_split
 
-# The shipped operator set as it is, and with the hinge operators added to it.
-SYMBOLS = {"default": "", "default+fmin,fmax": ",fmin,fmax"}
+# The run's saved model (None), and fits with the shipped operator set as it is and with the
+# hinge operators added to it.
+SYMBOLS = {"saved": None, "default": "", "default+fmin,fmax": ",fmin,fmax"}
 BANDS = [(-0.1, 0.1), (0.8, 0.9), (0.9, 0.97), (0.97, 1.0), (0.99, 1.01)]
 OBS = ["x", "theta", "x_dot", "theta_dot"]
 FIELDS = ["symbols", "x_low", "x_high", "output", "nmse", "train_s"]
@@ -41,7 +44,7 @@ def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--run-dir", type=pathlib.Path, required=True, help="a pets_inv_pendulum run folder")
     parser.add_argument("--symbols", nargs="*", default=list(SYMBOLS), choices=list(SYMBOLS),
-                        help="operator sets to refit with (none: only list the episode ends)")
+                        help="saved: the run's own model; the others: operator sets to refit with (none: only list the episode ends)")
     parser.add_argument("--n-test", type=int, default=200, help="test transitions per band")
     parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every fit")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/joint_limit"))
@@ -109,12 +112,17 @@ def main() -> None:
     box_low, box_high = np.percentile(stored["obs"], 5, axis=0), np.percentile(stored["obs"], 95, axis=0)
     rows, table = [], []
     for label in args.symbols:
-        cfg = _common.compose(["overrides=pets_inv_pendulum", "seed=0", "device=cpu", *args.overrides])
-        cfg.dynamics_model.regressor.allowed_symbols += SYMBOLS[label]
-        env, _, _, buffer = _common.random_data(cfg, 0, 0, capacity=len(stored["obs"]))
-        buffer.load(args.run_dir)
-        model = _common.build_model(cfg, env)
-        train_s = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer)
+        if SYMBOLS[label] is None:
+            env = make_env(run_cfg)[0]
+            model, train_s = _common.build_model(run_cfg, env), float("nan")
+            model.load(args.run_dir)
+        else:
+            cfg = _common.compose(["overrides=pets_inv_pendulum", "seed=0", "device=cpu", *args.overrides])
+            cfg.dynamics_model.regressor.allowed_symbols += SYMBOLS[label]
+            env, _, _, buffer = _common.random_data(cfg, 0, 0, capacity=len(stored["obs"]))
+            buffer.load(args.run_dir)
+            model = _common.build_model(cfg, env)
+            train_s = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer)
         rng = np.random.default_rng(0)
         for band in BANDS:
             inputs, changes = mujoco_transitions(env, box_low, box_high, band, args.n_test, rng)
