@@ -303,7 +303,7 @@ def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out
     return None
 
 
-# Huber's threshold in robust standard deviations of a law's residuals: at 3 it loses under 1 % of
+# Huber's threshold in robust standard deviations of a law's residuals: at 3 it keeps 99.96 % of
 # least squares' efficiency under Gaussian noise; the floor, as a fraction of the target's standard
 # deviation, counts every residual of a law that is exact to round-off in full.
 HUBER_SCALE, HUBER_FLOOR = 3.0, 1e-3
