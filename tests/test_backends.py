@@ -176,7 +176,9 @@ def test_searches_see_a_sample_and_constants_come_from_all_rows():
     program = compile_expression(member, 0)
     loss = ((program(torch.tensor(x[0]), constants) - torch.tensor(y[0, :, 0])) ** 2).mean()
     (gradient,) = torch.autograd.grad(loss, constants)
-    assert gradient.abs().max() < 1e-5  # least squares on all 300 rows, not on the 50 the search saw
+    # Fitted on all 300 rows, not on the 50 the search saw: the squared error's gradient there is
+    # 9e-5 (the refit's Huber loss, not squares, is at its minimum); a 50-row fit's is 2e-2 to 3e-2.
+    assert gradient.abs().max() < 1e-3
 
 
 def test_the_progress_bar_counts_the_fits(capsys):

@@ -65,14 +65,14 @@ def inv_pendulum_mlp_run(tmp_path_factory):
     return _inv_pendulum_pets(tmp_path_factory.mktemp("pets_mlp"), "gaussian_mlp_ensemble", "overrides.model_lr=0.00143")
 
 
-def test_joint_limit_lists_episode_ends_and_scores_both_operator_sets(tmp_path, inv_pendulum_run):
+def test_joint_limit_lists_episode_ends_and_scores_the_saved_model_and_both_operator_sets(tmp_path, inv_pendulum_run):
     run_script("joint_limit.py", ["--run-dir", str(inv_pendulum_run), "--n-test", "20", "--out", str(tmp_path / "out"),
                                   "--overrides", *TINY], tmp_path)
     ends = rows(tmp_path / "out" / "joint_limit_ends.csv")
     assert ends and all(abs(float(r["theta"])) > 0.2 for r in ends)  # random episodes end by the pole's angle
     table = rows(tmp_path / "out" / "joint_limit.csv")
-    assert len(table) == 2 * 5 * 4  # operator sets x cart-position bands x observations
-    assert {r["symbols"] for r in table} == {"default", "default+fmin,fmax"}
+    assert len(table) == 3 * 5 * 4  # the run's model and two operator sets x cart-position bands x observations
+    assert {r["symbols"] for r in table} == {"saved", "default", "default+fmin,fmax"}
     assert all(0 <= float(r["nmse"]) < np.inf for r in table)
 
 
