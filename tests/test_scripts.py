@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from scripts_support import TINY, TINY_CEM, TINY_SYMBOLIC, rows, run_script, sweep_rows
+from scripts_support import SCRIPTS, TINY, TINY_CEM, TINY_SYMBOLIC, rows, run_script, sweep_rows
 
 
 def test_toy_reward_budget_prints_and_writes_each_budget(tmp_path):
@@ -74,6 +74,44 @@ def test_joint_limit_lists_episode_ends_and_scores_the_saved_model_and_both_oper
     assert len(table) == 3 * 5 * 4  # the run's model and two operator sets x cart-position bands x observations
     assert {r["symbols"] for r in table} == {"saved", "default", "default+fmin,fmax"}
     assert all(0 <= float(r["nmse"]) < np.inf for r in table)
+
+
+def test_planner_ceiling_plans_on_the_simulator_with_the_stock_agent(tmp_path):
+    run_script("planner_ceiling.py", ["--episodes", "2", "--max-steps", "15", "--out", str(tmp_path), "--overrides",
+                                      "overrides=pets_inv_pendulum", "overrides.planning_horizon=5", *TINY_CEM], tmp_path)
+    table = rows(tmp_path / "planner_ceiling.csv")
+    assert [r["episode"] for r in table] == ["0", "1"]
+    for r in table:
+        assert 0 < int(r["steps"]) <= 15 and float(r["return"]) == int(r["steps"])  # 1 per step, as the env pays
+        assert (r["terminated"] == "True") == (int(r["steps"]) < 15)
+
+
+def test_planner_ceilings_objective_is_the_env_itself():
+    # Each action sequence's total, from the simulator's rollout, against stepping the env: they agree
+    # step for step, except the terminating step, which MBRL-lib's reward function pays 0 and the env 1.
+    check = """
+import numpy as np, torch, mbrl.env.reward_fns, _common, planner_ceiling
+cfg = _common.compose(["overrides=pets_inv_pendulum", "seed=0", "device=cpu"])
+env, term_fn, _, _ = _common.random_data(cfg, 0, 0)
+objective = planner_ceiling.simulator_objective(env, term_fn, mbrl.env.reward_fns.inverted_pendulum)
+obs, _ = env.reset(seed=3)
+actions = torch.as_tensor(np.random.default_rng(0).uniform(-0.5, 0.5, (6, 30, 1)), dtype=torch.float32)
+totals = objective(obs, actions)
+for total, sequence in zip(totals, actions):
+    env.reset(seed=3)
+    env.unwrapped.set_state(obs[:2], obs[2:])
+    paid, ended = 0.0, False
+    for action in sequence:
+        _, reward, ended, _, _ = env.step(action.numpy())
+        paid += reward
+        if ended:
+            break
+    assert float(total) == paid - ended, (float(total), paid, ended)
+print("ends", sum(float(t) < 30 for t in totals))
+"""
+    out = subprocess.run([sys.executable, "-c", check], cwd=SCRIPTS, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert "ends 0" not in out.stdout  # some sequences tip the pole, so the termination is checked too
 
 
 @pytest.mark.parametrize("run", ["inv_pendulum_run", "inv_pendulum_mlp_run"])
