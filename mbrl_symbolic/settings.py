@@ -130,7 +130,8 @@ class SelectionConfig:
         "that every other search of an output adds to regressor.allowed_symbols (odd members, or odd shared "
         "searches). The pooled choice on the held-out rows keeps a law with them only where it is the smallest "
         "within the rule's reach (a standard error), so a kink in the data becomes part of the law while "
-        "smooth laws stay smooth (budget.max_searches gives each operator set a search). null: every "
+        "smooth laws stay smooth (budget.max_searches gives each operator set a search); each round's log names "
+        "the outputs whose laws leave rows they do not describe, where to try it. null: every "
         "search uses allowed_symbols (the default: measured, fmin,fmax cost the toy's reward law in one seed "
         "of three; on Hopper-v4 with paired_se they raised the median episode in 2 of 2 seeds, 154 and 178 "
         "against 51 and 81, with first rounds twice as long: docs/results.md section 18).")

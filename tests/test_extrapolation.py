@@ -243,3 +243,17 @@ def test_rows_at_a_rail_do_not_pull_a_laws_constants_off_the_rows_it_describes()
     for m in range(3):
         law = result.members[m][0]
         assert np.mean((values(law, free[0]) - free[1]) ** 2) < 1e-7 * variance, law
+
+
+def test_the_round_names_the_outputs_whose_laws_leave_a_rail_undescribed(caplog):
+    # A cart, x' = x + 0.3 u, against its rail at x = 1 in 10 of 400 rows; its velocity, smooth.
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.uniform([-1, -1], [0.7, 1], (390, 2)), rng.uniform([0.97, 0.5], [1.0, 3.0], (10, 2))])
+    y = np.stack([np.minimum(x[:, 0] + 0.3 * x[:, 1], 1.0), 0.5 * x[:, 1]], axis=1)
+    data = [canonical_rows(x[i], y[i]) for i in rng.integers(0, 400, (3, 400))]
+    with caplog.at_level("INFO"):
+        fit_round(data, FitSettings(regressor=SINDY_LINEAR, holdout="shell", pool=True), seed=0, round_index=0,
+                  names=["x", "v"])
+    assert "laws that leave rows they do not describe (a kink they lack, e.g. a joint limit or a contact; " \
+           "selection.alternative_symbols=fmin,fmax searches for one): x in 3 of 3 members (" in caplog.text
+    assert "; v in" not in caplog.text

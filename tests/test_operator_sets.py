@@ -7,7 +7,9 @@ from omegaconf import OmegaConf
 
 from conftest import TINY_OPERON
 from mbrl_symbolic import ConfigError, SymbolicEnsemble
+from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round
+from mbrl_symbolic.fitting.output import undescribed_fraction
 
 HINGES = {"fmin", "fmax"}
 SMOOTH = "add,sub,mul,aq,constant,variable,sin,cos"
@@ -37,6 +39,18 @@ def test_a_kink_in_the_data_becomes_part_of_every_members_law(caplog):
 def test_a_smooth_law_stays_smooth(caplog):
     kinked, result = _round(lambda x: np.sin(1.5 * x) + 0.3 * x, caplog)
     assert not any(kinked), [str(row[0].nodes) for row in result.members]
+
+
+def test_which_laws_leave_rows_undescribed():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (400, 1))
+    free, t = Expression((("var", 0),), 1), x[:, 0].copy()
+    assert undescribed_fraction(free, x, t) == 0  # exact
+    assert undescribed_fraction(free, x, t + 0.05 * rng.standard_normal(400)) == 0  # its noise
+    assert undescribed_fraction(free, x, t + 0.3 * rng.uniform(-1, 1, 400)) == 0  # an error spread over every row
+    rail = x[:, 0] > 0.9
+    assert undescribed_fraction(free, x, np.where(rail, 0.0, t)) == rail.mean()  # 5 % of rows against a rail
+    assert undescribed_fraction(free, x, np.where(rail, t - 0.01, t)) == 0  # a kink below 1e-3 of the variance
 
 
 def test_the_searches_of_an_output_take_the_operator_sets_in_turn():

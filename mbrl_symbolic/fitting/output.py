@@ -309,6 +309,35 @@ def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out
 HUBER_SCALE, HUBER_FLOOR = 3.0, 1e-3
 
 
+# Rows a law does not describe: those beyond Huber's threshold hold at least this share of its
+# squared residual (under Gaussian noise, 3 %; a law off on 2 % of rows, InvertedPendulum's at its
+# rail, 97-100 %), and that residual is at least this fraction of the target's variance (below it
+# the law serves the planner as it is).
+KINK_SHARE, KINK_NMSE = 0.5, 1e-3
+
+
+def huber_scale(residuals: np.ndarray, t: np.ndarray) -> float:
+    """Huber's threshold for a law's ``residuals`` on targets ``t``: ``HUBER_SCALE`` robust standard
+    deviations (1.4826 x their median absolute value), at least ``HUBER_FLOOR`` of the target's."""
+    return max(HUBER_SCALE * 1.4826 * float(np.median(np.abs(residuals))), HUBER_FLOOR * float(np.std(t)))
+
+
+def undescribed_fraction(expr: Expression, x: np.ndarray, t: np.ndarray) -> float:
+    """The fraction of the rows of ``t`` (N,) on ``x`` (N, D) that ``expr`` does not describe, as a
+    smooth law leaves a joint limit's or a contact's: the rows beyond Huber's threshold
+    (:func:`huber_scale`, what :func:`refit_constants` leaves off them), where they hold at least
+    ``KINK_SHARE`` of the squared residual and that residual is at least ``KINK_NMSE`` of the
+    target's variance; else 0. A law exact to round-off, or whose residuals are its data's noise,
+    leaves none."""
+    residuals = values(expr, x) - t
+    residuals = residuals[np.isfinite(residuals)]  # the guard replaces non-finite predictions
+    total_sq, variance = float(residuals @ residuals), float(np.var(t))
+    if len(residuals) < 3 or not variance > 0 or total_sq < KINK_NMSE * len(residuals) * variance:
+        return 0.0
+    beyond = residuals[np.abs(residuals) > huber_scale(residuals, t)]
+    return len(beyond) / len(residuals) if float(beyond @ beyond) >= KINK_SHARE * total_sq else 0.0
+
+
 def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expression:
     """``expr`` with its constants refitted to ``t`` (N,) on ``x`` (N, D), or ``expr`` itself when
     that does not lower the loss or leaves a non-finite prediction. The loss is Huber's (scipy's
@@ -346,7 +375,7 @@ def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expressio
     before = residual(start)
     if not np.isfinite(before).all():
         return expr
-    scale = max(HUBER_SCALE * 1.4826 * float(np.median(np.abs(before))), HUBER_FLOOR * float(np.std(target.numpy())))
+    scale = huber_scale(before, t)
     if not scale > 0:  # the law is exact on rows of one value: nothing to refit
         return expr
 

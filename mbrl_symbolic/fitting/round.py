@@ -29,7 +29,7 @@ from mbrl_symbolic.front import FrontEntry
 
 from . import multistep
 from .output import (FitSettings, OutputFit, Rows, fit_noise_model, fit_output, mse, refit_constants, reuse,
-                     whole_seconds, with_refit)
+                     undescribed_fraction, whole_seconds, with_refit)
 from .pooling import pool_output
 
 Previous = Tuple[List[List[Expression]], List[List[float]]]
@@ -382,6 +382,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         fit, (x, y) = fits[m][o], rows_data[m]
         refitted = refit_constants(fit.expression, cut(x, o), y[:, o])
         fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
+    _log_undescribed(fits, rows_data, cut, names)
     held_out = [(x[:, :width], y) for x, y in held_out]
     inside = [(x[:, :width], y) for x, y in inside]
     all_y = np.concatenate([y for _, y in finite_data])
@@ -448,6 +449,24 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                        target_low=all_y.min(axis=0), target_high=all_y.max(axis=0), target_mean=all_y.mean(axis=0),
                        rows=[len(y) for _, y in finite_data], dropped_rows=dropped, time_bound_fits=time_bound,
                        wall_s=wall)
+
+
+def _log_undescribed(fits: List[List[OutputFit]], rows_data: Sequence[Rows],
+                     cut: Callable[[np.ndarray, int], np.ndarray], names: Sequence[str]) -> None:
+    """Names the outputs whose laws leave rows they do not describe
+    (:func:`~mbrl_symbolic.fitting.output.undescribed_fraction`): a kink that no law has, such as a
+    joint limit or a contact, which ``selection.alternative_symbols`` lets the searches write down
+    when the rows are among the ones they see (docs/results.md sections 25 and 26)."""
+    found = []
+    for o, name in enumerate(names):
+        fractions = [undescribed_fraction(row[o].expression, cut(x, o), y[:, o])
+                     for row, (x, y) in zip(fits, rows_data)]
+        if any(fractions):
+            found.append(f"{name} in {sum(f > 0 for f in fractions)} of {len(fits)} members "
+                         f"({100 * max(fractions):.1f} % of rows)")
+    if found:
+        log.info("laws that leave rows they do not describe (a kink they lack, e.g. a joint limit or a contact; "
+                 "selection.alternative_symbols=fmin,fmax searches for one): %s", "; ".join(found))
 
 
 def _tune_multistep(fits: List[List[OutputFit]], data: List[Rows], held_out: List[Rows], frozen: Sequence[bool],
