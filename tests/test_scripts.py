@@ -76,6 +76,21 @@ def test_joint_limit_lists_episode_ends_and_scores_the_saved_model_and_both_oper
     assert all(0 <= float(r["nmse"]) < np.inf for r in table)
 
 
+def test_undescribed_rows_scores_a_saved_runs_laws_on_its_buffer(tmp_path, inv_pendulum_run):
+    out = run_script("undescribed_rows.py", ["--run-dir", str(inv_pendulum_run), "--out", str(tmp_path / "out")],
+                     tmp_path).stdout
+    table = rows(tmp_path / "out" / "undescribed_rows.csv")
+    named = sorted({r["output"] for r in table})
+    assert named or "every law describes the" in out
+    for name in named:  # one row per input, each range inside the buffer's
+        own = [r for r in table if r["output"] == name]
+        assert [r["input"] for r in own] == ["x", "theta", "x_dot", "theta_dot", "force"]
+        assert all(0 < float(r["rows_fraction"]) <= 1 and 1 <= int(r["members_named"]) <= int(r["members"])
+                   and float(r["all_low"]) <= float(r["rows_low"]) <= float(r["rows_high"]) <= float(r["all_high"])
+                   for r in own)
+        assert f"{name}': " in out
+
+
 def test_planner_ceiling_plans_on_the_simulator_with_the_stock_agent(tmp_path):
     run_script("planner_ceiling.py", ["--episodes", "2", "--max-steps", "15", "--out", str(tmp_path), "--overrides",
                                       "overrides=pets_inv_pendulum", "overrides.planning_horizon=5", *TINY_CEM], tmp_path)

@@ -1,0 +1,82 @@
+"""Which outputs of a saved run have laws that leave rows undescribed, and where those rows lie.
+
+Input: the run folder of a stock PETS run with the symbolic model (`pets.train` saves the model and
+its `replay_buffer.npz` at every training round). For each output, the members whose law, on the
+buffer's rows, leaves rows it does not describe (`mbrl_symbolic.fitting.output.undescribed_fraction`,
+the test each round's log reports: a kink the law lacks, such as a joint limit, a clip or a
+contact), the share of those rows, and, per input, their range against the buffer's and how far
+out they lie (`edge`: their mean distance from the input's median over all rows' mean distance).
+The kink is at the input where they lie farthest out: InvertedPendulum's cart position at its rail
+(|x| = 1), Pendulum's `theta_dot` at 8 (its speed clip). Writes
+`<out>/undescribed_rows.csv` and prints one line per named output.
+
+    .venv/bin/mbrl-symbolic root_dir=$PWD/exp/pend seed=0 overrides=pets_pendulum overrides.num_steps=600
+    .venv/bin/python scripts/undescribed_rows.py --run-dir exp/pend/pets/default/gym___Pendulum-v1/<date>/<time>
+"""
+import argparse
+import pathlib
+
+import mbrl.types
+import numpy as np
+import omegaconf
+import torch
+
+import _common
+from mbrl_symbolic.config import register_resolvers
+from mbrl_symbolic.envs import make_env
+from mbrl_symbolic.fitting.output import HUBER_SCALE, huber_scale, undescribed_fraction, values
+
+FIELDS = ["output", "members_named", "members", "rows_fraction", "input", "edge", "rows_low", "rows_high", "all_low",
+          "all_high"]
+
+
+def parse_args() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--run-dir", type=pathlib.Path, required=True, help="a stock PETS run folder (symbolic model)")
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/undescribed_rows"))
+    return parser.parse_args()
+
+
+def main() -> None:
+    args = parse_args()
+    torch.set_num_threads(1)
+    register_resolvers()
+    cfg = omegaconf.OmegaConf.load(args.run_dir / ".hydra" / "config.yaml")
+    model = _common.build_model(cfg, make_env(cfg)[0])
+    model.load(args.run_dir)
+    ensemble = model.model
+    stored = np.load(args.run_dir / "replay_buffer.npz")
+    batch = mbrl.types.TransitionBatch(stored["obs"], stored["action"], stored["next_obs"], stored["reward"],
+                                       stored["terminated"], stored["truncated"])
+    targets = _common.model_targets(model, batch)
+    x = np.concatenate([stored["obs"], stored["action"]], axis=1).astype(np.float64)
+    laws, names, inputs = ensemble.expressions(), ensemble.variables.outputs, ensemble.variables.inputs
+    rows = []
+    for o, name in enumerate(names):
+        fractions = [undescribed_fraction(member[o], x, targets[:, o]) for member in laws]
+        if not any(fractions):
+            continue
+        worst = int(np.argmax(fractions))  # where its rows lie: the member that leaves the most
+        residual = values(laws[worst][o], x) - targets[:, o]
+        off = np.abs(residual) > huber_scale(residual, targets[:, o])
+        distance = np.abs(x - np.median(x, axis=0))
+        edge = distance[off].mean(axis=0) / np.maximum(distance.mean(axis=0), 1e-300)
+        for j, variable in enumerate(inputs):
+            rows.append({"output": name, "members_named": sum(f > 0 for f in fractions), "members": len(laws),
+                         "rows_fraction": max(fractions), "input": variable, "edge": edge[j],
+                         "rows_low": x[off, j].min(), "rows_high": x[off, j].max(), "all_low": x[:, j].min(),
+                         "all_high": x[:, j].max()})
+        j = int(np.argmax(edge))
+        print(f"{name}': {rows[-1]['members_named']} of {len(laws)} members leave {100 * max(fractions):.1f} % of the "
+              f"{len(x)} rows undescribed (beyond {HUBER_SCALE:g} robust SDs); they lie farthest out in {inputs[j]} "
+              f"({edge[j]:.1f}x the rows' distance from its median), in [{x[off, j].min():.4g}, {x[off, j].max():.4g}] "
+              f"of [{x[:, j].min():.4g}, {x[:, j].max():.4g}]")
+    if not rows:
+        print(f"every law describes the {len(x)} rows of {args.run_dir}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    _common.append_rows(args.out / "undescribed_rows.csv", rows, FIELDS)
+    print(f"wrote {args.out / 'undescribed_rows.csv'}")
+
+
+if __name__ == "__main__":
+    main()
