@@ -6,9 +6,9 @@ buffer's rows, leaves rows it does not describe (`mbrl_symbolic.fitting.output.u
 the test each round's log reports: a kink the law lacks, such as a joint limit, a clip or a
 contact), the share of those rows, and, per input, their range against the buffer's and how far
 out they lie (`edge`: their mean distance from the input's median over all rows' mean distance).
-The kink is at the input where they lie farthest out: InvertedPendulum's cart position at its rail
-(|x| = 1), Pendulum's `theta_dot` at 8 (its speed clip). Writes
-`<out>/undescribed_rows.csv` and prints one line per named output.
+The line printed per named output gives the input where they lie farthest out: for Pendulum's
+`theta_dot'`, `theta_dot` near 8 (its speed clip); for InvertedPendulum's `x'`, the cart position
+(its rail). Writes `<out>/undescribed_rows.csv`.
 
     .venv/bin/mbrl-symbolic root_dir=$PWD/exp/pend seed=0 overrides=pets_pendulum overrides.num_steps=600
     .venv/bin/python scripts/undescribed_rows.py --run-dir exp/pend/pets/default/gym___Pendulum-v1/<date>/<time>
