@@ -73,7 +73,7 @@ def main() -> None:
               f"of [{x[:, j].min():.4g}, {x[:, j].max():.4g}]")
     if not rows:
         print(f"every law describes the {len(x)} rows of {args.run_dir}")
-    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "undescribed_rows.csv").unlink(missing_ok=True)  # one run's table, not appended to the last
     _common.append_rows(args.out / "undescribed_rows.csv", rows, FIELDS)
     print(f"wrote {args.out / 'undescribed_rows.csv'}")
 
