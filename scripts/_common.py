@@ -12,7 +12,7 @@ import csv
 import pathlib
 import time
 import warnings
-from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterable, List, NamedTuple, Optional, Sequence, Tuple
 
 import gymnasium as gym
 import hydra
@@ -27,7 +27,7 @@ import mbrl.util.common
 import mbrl.util.replay_buffer
 
 from mbrl_symbolic._compat import allow_mbrl_checkpoints
-from mbrl_symbolic.config import register_resolvers
+from mbrl_symbolic.config import register_resolvers, validate
 from mbrl_symbolic.envs import make_env
 
 allow_mbrl_checkpoints()  # the scripts reload MBRL-lib's MLP files as the CLI does
@@ -73,7 +73,9 @@ def random_data(cfg: omegaconf.DictConfig, n: int, seed: int, capacity: Optional
 
 
 def build_model(cfg: omegaconf.DictConfig, env: gym.Env) -> mbrl.models.OneDTransitionRewardModel:
-    """The dynamics model exactly as ``pets.train`` builds it."""
+    """The dynamics model exactly as ``pets.train`` builds it, after the checks ``mbrl-symbolic``
+    runs first (``validate``: e.g. MBRL-lib's octal ``model_lr`` in ``pets_inv_pendulum``)."""
+    validate(cfg, env)
     return mbrl.util.common.create_one_dim_tr_model(cfg, env.observation_space.shape, env.action_space.shape)
 
 
@@ -183,18 +185,28 @@ def zero_cost_model(cfg: omegaconf.DictConfig, env: gym.Env) -> mbrl.models.OneD
                                                  learned_rewards=cfg.algorithm.learned_rewards)
 
 
-def run_episode(env: gym.Env, agent: mbrl.planning.Agent, seed: int) -> Tuple[List[float], List[float]]:
-    """One episode of ``agent`` from ``env.reset(seed=seed)``: the visited observations' first
-    coordinate (start included) and the rewards."""
+class Episode(NamedTuple):
+    states: List[float]  # the visited observations' first coordinate, the start included
+    rewards: List[float]
+    terminated: bool  # ended by the env's termination (not by truncation or ``max_steps``)
+
+
+def run_episode(env: gym.Env, agent: mbrl.planning.Agent, seed: int, max_steps: Optional[int] = None,
+                report_every: Optional[int] = None) -> Episode:
+    """One episode of ``agent`` from ``env.reset(seed=seed)``, cut after ``max_steps`` if given;
+    every ``report_every`` steps it prints the first coordinate and the time per step so far."""
     obs, _ = env.reset(seed=seed)
     agent.reset()
-    states, rewards, end = [float(obs[0])], [], False
-    while not end:
+    states, rewards, terminated, truncated = [float(obs[0])], [], False, False
+    start = time.perf_counter()
+    while not (terminated or truncated or len(rewards) == max_steps):
         obs, reward, terminated, truncated, _ = env.step(agent.act(obs))
         states.append(float(obs[0]))
         rewards.append(float(reward))
-        end = terminated or truncated
-    return states, rewards
+        if report_every and len(rewards) % report_every == 0:
+            print(f"step {len(rewards)}: first coordinate {states[-1]:+.3f}, "
+                  f"{(time.perf_counter() - start) / len(rewards):.2f} s per step", flush=True)
+    return Episode(states, rewards, bool(terminated))
 
 
 def median_range(values: Sequence[float], fmt: str = "{:.2e}") -> str:

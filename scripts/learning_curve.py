@@ -56,7 +56,7 @@ def measure(cfg: omegaconf.DictConfig) -> List[dict]:
         train_s = _common.train_round(cfg, model, trainer, buffer)
         for episode in range(m.eval_episodes):
             start = time.perf_counter()
-            _, rewards = _common.run_episode(eval_env, agent, seed=1000 * (seed + 1) + 10 * len(buffer) + episode)
+            _, rewards, _ = _common.run_episode(eval_env, agent, seed=1000 * (seed + 1) + 10 * len(buffer) + episode)
             rows.append({"model": model_name, "seed": int(seed), "transitions": len(buffer), "episode": episode,
                          "episode_return": sum(rewards), "episode_length": len(rewards),
                          "train_s": round(train_s, 2), "eval_s": round(time.perf_counter() - start, 2)})

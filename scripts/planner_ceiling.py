@@ -99,20 +99,11 @@ def main() -> None:
 
     rows = []
     for episode in range(args.episodes):
-        obs, _ = env.reset(seed=args.seed + episode)
-        agent.reset()
-        xs, total, steps, terminated, truncated = [float(obs[0])], 0.0, 0, False, False
         start = time.perf_counter()
-        while not (terminated or truncated or steps == args.max_steps):
-            obs, reward, terminated, truncated, _ = env.step(agent.act(obs))
-            xs.append(float(obs[0]))
-            total, steps = total + reward, steps + 1
-            if steps % 50 == 0:
-                print(f"episode {episode}, step {steps}: cart at {xs[-1]:+.3f}, {(time.perf_counter() - start) / steps:.2f} s "
-                      "per step", flush=True)
-        rows.append({"seed": args.seed, "episode": episode, "return": total, "steps": steps,
+        xs, rewards, terminated = _common.run_episode(env, agent, args.seed + episode, args.max_steps, report_every=50)
+        rows.append({"seed": args.seed, "episode": episode, "return": sum(rewards), "steps": len(rewards),
                      "terminated": terminated, "x_min": min(xs), "x_max": max(xs),
-                     "plan_s_per_step": round((time.perf_counter() - start) / steps, 3)})
+                     "plan_s_per_step": round((time.perf_counter() - start) / len(rewards), 3)})
         print(rows[-1], flush=True)
     with open(args.out / "planner_ceiling.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=FIELDS)

@@ -62,7 +62,7 @@ def measure(cfg: omegaconf.DictConfig) -> List[dict]:
     extrapolation = float(np.mean((best - true) ** 2) / np.var(true))
     rows, episodes = [], []
     for episode in range(m.eval_episodes):
-        states, rewards = _common.run_episode(env, agent, seed=10_000 + 100 * seed + episode)
+        states, rewards, _ = _common.run_episode(env, agent, seed=10_000 + 100 * seed + episode)
         best_return = optimal(states[0])
         episodes.append({"states": states, "rewards": rewards, "return": sum(rewards), "optimal": best_return})
         rows.append({"model": model_name, "random_transitions": n, "seed": int(seed), "episode": episode,

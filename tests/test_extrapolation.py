@@ -257,3 +257,18 @@ def test_the_round_names_the_outputs_whose_laws_leave_a_rail_undescribed(caplog)
     assert "laws that leave rows they do not describe (a kink they lack, e.g. a joint limit or a contact; " \
            "selection.alternative_symbols=fmin,fmax searches for one): x in 3 of 3 members (" in caplog.text
     assert "; v in" not in caplog.text
+
+
+def test_where_the_hinges_are_searched_the_log_does_not_suggest_them(caplog):
+    # The rail of the test above, which a tiny search with the hinges in the regressor's own symbols
+    # does not write down: the line says they were searched instead of suggesting them.
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.uniform([-1, -1], [0.7, 1], (390, 2)), rng.uniform([0.97, 0.5], [1.0, 3.0], (10, 2))])
+    y = np.minimum(x[:, :1] + 0.3 * x[:, 1:], 1.0)
+    data = [canonical_rows(x[i], y[i]) for i in rng.integers(0, 400, (2, 400))]
+    hinges = dict(TINY_OPERON, allowed_symbols=TINY_OPERON["allowed_symbols"] + ",fmin,fmax", max_evaluations=500)
+    with caplog.at_level("INFO"):
+        fit_round(data, FitSettings(regressor=hinges, holdout="shell", pool=True), seed=0, round_index=0, names=["x"])
+    assert "(a kink they lack, e.g. a joint limit or a contact; fmin,fmax are searched and found none that holds): " \
+           "x in " in caplog.text
+    assert "selection.alternative_symbols=fmin,fmax searches for one" not in caplog.text

@@ -1,7 +1,9 @@
 """The learning scripts (model error, learning curve, toy MDP) at a tiny, CI-sized configuration."""
 import math
+import subprocess
+import sys
 
-from scripts_support import TINY, TINY_CEM, run_script, sweep_rows
+from scripts_support import SCRIPTS, TINY, TINY_CEM, run_script, sweep_rows
 
 
 def test_model_error_writes_rows_per_model_size_seed_and_resumes(tmp_path):
@@ -30,6 +32,15 @@ def test_model_error_writes_rows_per_model_size_seed_and_resumes(tmp_path):
         assert sorted((out / "rows").iterdir()) == files and again.stdout.count("'mse'") == 0
     assert len(sweep_rows(out)) == 6
 
+
+def test_a_script_refuses_a_config_the_cli_refuses(tmp_path):
+    # MBRL-lib's pets_inv_pendulum.yaml writes model_lr 00143, octal 99: an MLP trained at that rate
+    # scored 1e30 here, so the scripts run the CLI's checks before building a model.
+    out = subprocess.run([sys.executable, str(SCRIPTS / "model_error.py"), "dynamics_model=mlp", "measure.size=10",
+                          "measure.eval_size=50", f"measure.out={tmp_path / 'out'}", "overrides=pets_inv_pendulum",
+                          f"hydra.run.dir={tmp_path / 'run'}"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode != 0 and not (tmp_path / "out" / "rows").exists()
+    assert "overrides.model_lr=99" in out.stderr and "pass overrides.model_lr=0.00143" in out.stderr
 
 def test_learning_curve_evaluates_every_few_transitions(tmp_path):
     out = tmp_path / "out"

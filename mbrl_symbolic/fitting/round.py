@@ -382,7 +382,9 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         fit, (x, y) = fits[m][o], rows_data[m]
         refitted = refit_constants(fit.expression, cut(x, o), y[:, o])
         fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
-    _log_undescribed(fits, rows_data, cut, names)
+    searched = ",".join(str(sets or settings.regressor.get("allowed_symbols", "")) for sets in settings.operator_sets or (None,))
+    _log_undescribed(fits, rows_data, cut, names,
+                     hinges_searched=bool({"fmin", "fmax"} & {s.strip() for s in searched.split(",")}))
     held_out = [(x[:, :width], y) for x, y in held_out]
     inside = [(x[:, :width], y) for x, y in inside]
     all_y = np.concatenate([y for _, y in finite_data])
@@ -452,11 +454,12 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
 
 
 def _log_undescribed(fits: List[List[OutputFit]], rows_data: Sequence[Rows],
-                     cut: Callable[[np.ndarray, int], np.ndarray], names: Sequence[str]) -> None:
+                     cut: Callable[[np.ndarray, int], np.ndarray], names: Sequence[str], hinges_searched: bool) -> None:
     """Names the outputs whose laws leave rows they do not describe
     (:func:`~mbrl_symbolic.fitting.output.undescribed_fraction`): a kink that no law has, such as a
     joint limit or a contact, which ``selection.alternative_symbols`` lets the searches write down
-    when the rows are among the ones they see (docs/results.md sections 25 and 26)."""
+    when the rows are among the ones they see (docs/results.md sections 25 and 26). Where the
+    hinges are already searched (``hinges_searched``) the line says so instead of suggesting them."""
     found = []
     for o, name in enumerate(names):
         fractions = [undescribed_fraction(row[o].expression, cut(x, o), y[:, o])
@@ -465,8 +468,10 @@ def _log_undescribed(fits: List[List[OutputFit]], rows_data: Sequence[Rows],
             found.append(f"{name} in {sum(f > 0 for f in fractions)} of {len(fits)} members "
                          f"({100 * max(fractions):.1f} % of rows)")
     if found:
+        hint = ("fmin,fmax are searched and found none that holds" if hinges_searched
+                else "selection.alternative_symbols=fmin,fmax searches for one")
         log.info("laws that leave rows they do not describe (a kink they lack, e.g. a joint limit or a contact; "
-                 "selection.alternative_symbols=fmin,fmax searches for one): %s", "; ".join(found))
+                 "%s): %s", hint, "; ".join(found))
 
 
 def _tune_multistep(fits: List[List[OutputFit]], data: List[Rows], held_out: List[Rows], frozen: Sequence[bool],
