@@ -1,5 +1,6 @@
 """Every gymnasium 0.29.1 MuJoCo v4 env builds through the plugin's make_env from a composed
-config (``overrides.env=gym___<Name>-v4``), on the installed mujoco (3.x)."""
+config (``overrides.env=gym___<Name>-v4``), on the installed mujoco (3.x); the termination
+functions ``overrides.term_fn`` names."""
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
@@ -7,10 +8,13 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+import torch
 from hydra import compose, initialize
 
+from mbrl_symbolic import ConfigError
 from mbrl_symbolic.config import register_resolvers
 from mbrl_symbolic.envs import SWIMMER_V4_ID, make_env
+from mbrl_symbolic.envs.termination_fns import inverted_double_pendulum
 from mbrl_symbolic.envs.mujoco_v4 import migrate_predefined_collision
 
 register_resolvers()
@@ -57,3 +61,40 @@ def test_migration_leaves_other_models_alone():
     migrated = ElementTree.fromstring(migrate_predefined_collision(SWIMMER_XML.read_text()))
     assert "collision" not in migrated.find("option").attrib
     assert [g.get("contype") for g in migrated.iter("geom") if "contype" in g.attrib] == ["0"]
+
+
+def _composed(*overrides):
+    with initialize(version_base="1.1", config_path=None):
+        return compose("mbrl_symbolic", overrides=["device=cpu", "overrides=pets_inv_pendulum", "seed=0", *overrides])
+
+
+def test_inverted_double_pendulums_termination_is_the_envs():
+    # Random episodes of the real env: the function ends exactly the transitions the env ends.
+    cfg = _composed("overrides.env=gym___InvertedDoublePendulum-v4", "overrides.term_fn=inverted_double_pendulum")
+    env, term_fn, _ = make_env(cfg)
+    assert cfg.overrides.term_fn == "inverted_double_pendulum"  # the caller's config keeps the name
+    rng = np.random.default_rng(0)
+    obs, acts, ended = [], [], []
+    for episode in range(100):
+        env.reset(seed=episode)
+        while True:
+            act = rng.uniform(-1, 1, 1).astype(np.float32)
+            next_obs, _, terminated, truncated, _ = env.step(act)
+            obs.append(next_obs), acts.append(act), ended.append(terminated)
+            if terminated or truncated:
+                break
+    done = term_fn(torch.as_tensor(np.array(acts)), torch.as_tensor(np.array(obs)))
+    assert done.shape == (len(obs), 1) and done.dtype == torch.bool
+    assert done[:, 0].tolist() == ended and sum(ended) == 100
+    assert term_fn(torch.zeros(1, 1), torch.full((1, 11), float("nan"))).item()
+
+
+def test_term_fn_names_mbrls_the_plugins_or_a_dotted_path():
+    import mbrl.env.termination_fns
+
+    for name, expected in (("hopper", mbrl.env.termination_fns.hopper),
+                           ("mbrl_symbolic.envs.termination_fns.inverted_double_pendulum", inverted_double_pendulum)):
+        assert make_env(_composed(f"overrides.term_fn={name}"))[1] is expected
+    with pytest.raises(ConfigError, match=r"overrides.term_fn='double_pendulum' is not a termination function: use one of "
+                                          r"ant, cartpole, .*inverted_double_pendulum, .*or a dotted path"):
+        make_env(_composed("overrides.term_fn=double_pendulum"))

@@ -1,6 +1,8 @@
 """MBRL-lib's env factory with clear errors for the envs the mbrl wheel cannot build."""
+import importlib
 import pathlib
-from typing import Callable, Optional, Sequence, Tuple
+from types import ModuleType
+from typing import Callable, Dict, Optional, Sequence, Tuple
 
 import gymnasium as gym
 import numpy as np
@@ -10,6 +12,7 @@ from mbrl_symbolic.checks import ConfigError
 
 from .observation_noise import ObservationNoise
 from .process_noise import ProcessNoise
+from . import termination_fns
 from .registration import SWIMMER_V4_ID
 
 
@@ -30,7 +33,9 @@ def make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Cal
     ``pets_halfcheetah``, ``pets_pusher`` and ``pets_reacher``); asking for one of those envs then
     fails deep inside gymnasium. Upstream's ``mbpo_halfcheetah`` names a mujoco-py env (``-v2``).
     Both raise a ``ConfigError`` that names the problem and the fix. ``gym___Swimmer-v4`` builds
-    :data:`SWIMMER_V4_ID` (gymnasium's cannot load on MuJoCo 3; see ``envs/mujoco_v4.py``). With
+    :data:`SWIMMER_V4_ID` (gymnasium's cannot load on MuJoCo 3; see ``envs/mujoco_v4.py``).
+    ``overrides.term_fn`` may also name a function of :mod:`mbrl_symbolic.envs.termination_fns`
+    (e.g. ``inverted_double_pendulum``) or be a dotted path to the user's own. With
     ``overrides.process_noise`` or ``overrides.observation_noise`` (one standard deviation, or one
     per observation dimension) the env is wrapped in :class:`ProcessNoise` (noise in the dynamics)
     or :class:`ObservationNoise` (noise in what the agent sees), or both.
@@ -44,15 +49,54 @@ def make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Cal
     return env, term_fn, reward_fn
 
 
+def _functions(module: ModuleType) -> Dict[str, Callable]:
+    return {name: f for name, f in vars(module).items()
+            if callable(f) and getattr(f, "__module__", None) == module.__name__ and not name.startswith("_")}
+
+
+def termination_function(name: str) -> Callable:
+    """``overrides.term_fn``: a function of ``mbrl.env.termination_fns``, else of
+    :mod:`mbrl_symbolic.envs.termination_fns`, else a dotted import path to the user's own
+    (``my_package.module.function``).
+
+    Raises:
+        ConfigError: for a name that is none of these.
+    """
+    import mbrl.env.termination_fns
+
+    modules = (mbrl.env.termination_fns, termination_fns)
+    for module in modules:
+        if name in _functions(module):
+            return _functions(module)[name]
+    module_name, _, function = name.rpartition(".")
+    try:
+        found = getattr(importlib.import_module(module_name), function) if module_name else None
+    except (ImportError, AttributeError):
+        found = None
+    if not callable(found):
+        known = ", ".join(sorted(n for module in modules for n in _functions(module)))
+        raise ConfigError(f"overrides.term_fn={name!r} is not a termination function: use one of {known}, or a "
+                          "dotted path to your own, e.g. overrides.term_fn=my_package.module.function, "
+                          "(act (B, A), next_obs (B, O)) -> done (B, 1)")
+    return found
+
+
 def _make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Callable]]:
     import mbrl.env
+    import mbrl.env.termination_fns
     import mbrl.util.env
 
     if cfg.overrides.get("env_cfg") is None and cfg.overrides.get("env") == "gym___Swimmer-v4":
         # A new config: the caller's keeps the name the user gave.
         cfg = omegaconf.OmegaConf.merge(cfg, {"overrides": {"env": f"gym___{SWIMMER_V4_ID}"}})
+    name = str(cfg.overrides.get("term_fn", "no_termination"))
+    term_fn = termination_function(name)
+    if term_fn is not getattr(mbrl.env.termination_fns, name, None):
+        # MBRL-lib looks the name up in its own module only; the env it builds is the same.
+        cfg = omegaconf.OmegaConf.merge(cfg, {"overrides": {"term_fn": "no_termination"}})
     try:
-        return mbrl.util.env.EnvHandler.make_env(cfg)
+        env, _, reward_fn = mbrl.util.env.EnvHandler.make_env(cfg)
+        return env, term_fn, reward_fn
     except gym.error.DependencyNotInstalled as error:
         if "mujoco_py" not in str(error):
             raise
