@@ -10,9 +10,9 @@ import omegaconf
 
 from mbrl_symbolic.checks import ConfigError
 
+from . import termination_fns
 from .observation_noise import ObservationNoise
 from .process_noise import ProcessNoise
-from . import termination_fns
 from .registration import SWIMMER_V4_ID
 
 

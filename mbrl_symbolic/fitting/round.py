@@ -382,9 +382,9 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         fit, (x, y) = fits[m][o], rows_data[m]
         refitted = refit_constants(fit.expression, cut(x, o), y[:, o])
         fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
-    searched = ",".join(str(sets or settings.regressor.get("allowed_symbols", "")) for sets in settings.operator_sets or (None,))
-    _log_undescribed(fits, rows_data, cut, names,
-                     hinges_searched=bool({"fmin", "fmax"} & {s.strip() for s in searched.split(",")}))
+    own_symbols = str(settings.regressor.get("allowed_symbols", ""))
+    searched = {s.strip() for sets in settings.operator_sets or (None,) for s in str(sets or own_symbols).split(",")}
+    _log_undescribed(fits, rows_data, cut, names, hinges_searched=bool({"fmin", "fmax"} & searched))
     held_out = [(x[:, :width], y) for x, y in held_out]
     inside = [(x[:, :width], y) for x, y in inside]
     all_y = np.concatenate([y for _, y in finite_data])
