@@ -231,7 +231,7 @@ class NoiseConfig:
         "With a noise model: each output's variance also grows with the distance of the input beyond the box "
         "of the member's fitted inputs (per input, in its standard deviations d), by epistemic x the target's "
         "variance x (1 - exp(-d^2/2)), so the planner's particles spread where the model has no data. 0: off "
-        "(the default: 0.1 and 1 did worse on the toy, Pendulum-v1 and InvertedPendulum-v4 and no better on "
+        "(the default: 0.1 and 1 did worse on the toy and Pendulum-v1 and no better on InvertedPendulum-v4, "
         "CartPole or MountainCarContinuous-v0, docs/results.md section 28). A deterministic ensemble has no "
         "variance to add it to; its members' disagreement is its spread.", 0.0)
 
