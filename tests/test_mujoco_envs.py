@@ -95,6 +95,7 @@ def test_term_fn_names_mbrls_the_plugins_or_a_dotted_path():
     for name, expected in (("hopper", mbrl.env.termination_fns.hopper),
                            ("mbrl_symbolic.envs.termination_fns.inverted_double_pendulum", inverted_double_pendulum)):
         assert make_env(_composed(f"overrides.term_fn={name}"))[1] is expected
-    with pytest.raises(ConfigError, match=r"overrides.term_fn='double_pendulum' is not a termination function: use one of "
-                                          r"ant, cartpole, .*inverted_double_pendulum, .*or a dotted path"):
-        make_env(_composed("overrides.term_fn=double_pendulum"))
+    for wrong in ("double_pendulum", "no_such_package.done", "mbrl.env.termination_fns.torch"):
+        with pytest.raises(ConfigError, match=rf"overrides.term_fn='{wrong}' is not a termination function: use one "
+                                              r"of ant, cartpole, .*inverted_double_pendulum, .*or a dotted path"):
+            make_env(_composed(f"overrides.term_fn={wrong}"))

@@ -1,10 +1,10 @@
 """MBRL-lib's env factory with clear errors for the envs the mbrl wheel cannot build."""
-import importlib
 import pathlib
 from types import ModuleType
 from typing import Callable, Dict, Optional, Sequence, Tuple
 
 import gymnasium as gym
+import hydra.utils
 import numpy as np
 import omegaconf
 
@@ -68,17 +68,15 @@ def termination_function(name: str) -> Callable:
     for module in modules:
         if name in _functions(module):
             return _functions(module)[name]
-    module_name, _, function = name.rpartition(".")
-    try:
-        found = getattr(importlib.import_module(module_name), function) if module_name else None
-    except (ImportError, AttributeError):
-        found = None
-    if not callable(found):
-        known = ", ".join(sorted(n for module in modules for n in _functions(module)))
-        raise ConfigError(f"overrides.term_fn={name!r} is not a termination function: use one of {known}, or a "
-                          "dotted path to your own, e.g. overrides.term_fn=my_package.module.function, "
-                          "(act (B, A), next_obs (B, O)) -> done (B, 1)")
-    return found
+    if "." in name:
+        try:
+            return hydra.utils.get_method(name)
+        except (ImportError, ValueError):
+            pass  # named below with the choices
+    known = ", ".join(sorted(n for module in modules for n in _functions(module)))
+    raise ConfigError(f"overrides.term_fn={name!r} is not a termination function: use one of {known}, or a "
+                      "dotted path to your own, e.g. overrides.term_fn=my_package.module.function, "
+                      "(act (B, A), next_obs (B, O)) -> done (B, 1)")
 
 
 def _make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Callable]]:
