@@ -28,8 +28,11 @@ demo: setup
 	@cat "$$(ls -td exp/pets/default/toy_1d/*/* | head -1)/equations.md"
 
 # Reproducible: hypothesis draws the same examples every run (profile `ci`, tests/conftest.py).
+# pytest-xdist runs the test files on TEST_WORKERS processes (most tests use one core; a file stays
+# on one worker, so its module fixtures are built once); TEST_WORKERS=0 runs them in this process.
+TEST_WORKERS ?= 2
 test: setup
-	cd tests && $(abspath $(VENV))/bin/python -m pytest -q $(PYTEST_ARGS)
+	cd tests && $(abspath $(VENV))/bin/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
 # Exploration: the property-based tests only, FUZZ_RUNS times with new random examples each
 # (profile `fuzz`); a failure is kept in tests/.hypothesis/ and replayed first by the next run.

@@ -224,7 +224,8 @@ class NoiseConfig:
 
     model: Optional[NoiseModel] = _doc(
         "Each output also gets a log-variance fitted on the residuals of its mean on the member's out-of-bag "
-        "rows: constant, heteroscedastic (a searched function of the inputs) or auto (heteroscedastic where "
+        "rows: constant, heteroscedastic (a searched function of the inputs, kept within the range of its values "
+        "on those rows, so the noise beyond the data is what the data showed) or auto (heteroscedastic where "
         "it predicts held-out residuals better). forward then returns (mean, logvar), the planner samples "
         "from it, and scores and elites use the Gaussian NLL. null: a deterministic ensemble.")
     epistemic: float = _doc(

@@ -13,7 +13,9 @@ from conftest import TINY_OPERON, run_cli
 from mbrl_symbolic import SymbolicEnsemble
 from mbrl_symbolic.checks import ConfigError
 from mbrl_symbolic.envs import ProcessNoise, Toy1DEnv
-from mbrl_symbolic.fitting.noise_model import LOG_CHI2_BIAS, fit_noise
+from mbrl_symbolic.expression import Expression
+from mbrl_symbolic.fitting.noise_model import LOG_CHI2_BIAS, fit_noise, within_range
+from mbrl_symbolic.fitting.output import values
 
 SEARCH = dict(TINY_OPERON, objectives=["r2", "length"], max_evaluations=6000, chunks=2)
 
@@ -74,6 +76,29 @@ def test_equations_and_files_carry_the_noise(noisy, tmp_path):
     x = torch.randn(6, 2)
     for a, b in zip(fresh.forward(x, use_propagation=False), noisy.forward(x, use_propagation=False)):
         torch.testing.assert_close(a, b)
+
+
+def test_the_noise_beyond_the_data_stays_within_what_the_data_showed():
+    # The reward's noise grows with |s| on s in [-1, 1]; a polynomial law of it grows on beyond.
+    polynomial = dict(SEARCH, allowed_symbols="add,sub,mul,constant,variable")
+    ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=polynomial, ensemble_size=3,
+                           noise={"model": "heteroscedastic"})
+    ens.update(*_noisy_rows()[:1], target=_noisy_rows()[1])
+    inside = torch.tensor(np.c_[np.linspace(-1, 1, 201), np.zeros(201)], dtype=torch.float32)
+    beyond = torch.tensor([[-50.0, 0.0], [-5.0, 0.0], [5.0, 0.0], [50.0, 0.0]])
+    std_inside = ens.forward(inside, use_propagation=False)[1].exp().sqrt()
+    std_beyond = ens.forward(beyond, use_propagation=False)[1].exp().sqrt()
+    assert (std_inside[..., 1].amax(1) > 1.5 * std_inside[..., 1].amin(1)).any()  # a searched noise law
+    assert (std_beyond <= std_inside.amax(1, keepdim=True) * (1 + 1e-4)).all()
+    assert (std_beyond >= std_inside.amin(1, keepdim=True) * (1 - 1e-4)).all()
+
+
+def test_within_range_bounds_a_log_variance_law_by_its_values_on_the_rows():
+    law = Expression.from_json([["mul"], ["const", 2.0], ["var", 0]], 1)
+    bounded = within_range(law, np.linspace(0, 1, 11)[:, None], values)
+    np.testing.assert_allclose(values(bounded, np.array([[-3.0], [0.5], [5.0]])), [0.0, 1.0, 2.0])
+    constant = Expression.constant(-2.0, 1)
+    assert within_range(constant, np.zeros((3, 1)), values) == constant
 
 
 def test_a_constant_noise_model_is_the_residuals_mean_square_and_auto_keeps_it_for_homoscedastic_noise():

@@ -105,7 +105,7 @@ def _make_env(cfg: omegaconf.DictConfig) -> Tuple[gym.Env, Callable, Optional[Ca
         ) from error
     except OSError as error:
         assets = pathlib.Path(mbrl.env.__file__).parent / "assets"
-        if str(assets) not in str(error):
+        if not any(str(path) in str(error) for path in (assets, assets.resolve())):  # a symlinked venv
             raise
         raise ConfigError(
             f"overrides.env={cfg.overrides.env!r} needs a MuJoCo model from {assets}, which the mbrl "

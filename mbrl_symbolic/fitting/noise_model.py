@@ -2,7 +2,7 @@
 member did not train on (its out-of-bag rows).
 
 A noise model is an expression for the log-variance: a constant (homoscedastic), or a searched
-function of the inputs (heteroscedastic), fitted to ``log(r^2)`` of the residuals ``r`` plus
+function of the inputs (heteroscedastic, bounded to the range of its values on its rows), fitted to ``log(r^2)`` of the residuals ``r`` plus
 ``-E[log chi^2_1]``, which makes it an estimate of ``log sigma^2(x)``. ``auto`` keeps the
 heteroscedastic one only where it predicts held-out residuals better (lower Gaussian negative
 log-likelihood on the other half of the rows).
@@ -28,6 +28,24 @@ def gaussian_nll(residuals: np.ndarray, logvar: np.ndarray) -> float:
     return float(np.mean(0.5 * (math.log(2 * math.pi) + logvar + residuals**2 / np.exp(logvar))))
 
 
+def within_range(logvar: Expression, x: np.ndarray, values: Values) -> Expression:
+    """``logvar`` bounded to the range of its values on the rows ``x`` (N, D) it was fitted on:
+    ``fmax(fmin(logvar, high), low)``.
+
+    A searched log-variance is a law of the residuals inside the data; beyond them it is a guess
+    (a square or an exponential of an input grows without bound), and PETS would sample rewards and
+    states from that guess. As MBRL-lib's Gaussian MLP bounds its log-variance by a learned
+    minimum and maximum, the noise here stays within what the rows showed; growth beyond the data
+    is ``noise.epistemic``'s, stated and separate. Unchanged where no value is finite.
+    """
+    fitted = values(logvar, x)
+    fitted = fitted[np.isfinite(fitted)]
+    if not fitted.size or not any(node[0] == "var" for node in logvar.nodes):
+        return logvar
+    nodes = (("fmax",), ("fmin",), *logvar.nodes, ("const", float(fitted.max())), ("const", float(fitted.min())))
+    return Expression(nodes, logvar.n_inputs)
+
+
 def fit_noise(kind: str, x: np.ndarray, residuals: np.ndarray, search: Search, values: Values,
               floor: float) -> Expression:
     """The log-variance expression of residuals ``residuals`` (N,) at inputs ``x`` (N, D).
@@ -46,7 +64,7 @@ def fit_noise(kind: str, x: np.ndarray, residuals: np.ndarray, search: Search, v
         return constant
     a, b = np.arange(0, len(residuals), 2), np.arange(1, len(residuals), 2)
     z = np.log(squared) + LOG_CHI2_BIAS
-    varying = search(x[a], z[a], (x[b], z[b]))
+    varying = within_range(search(x[a], z[a], (x[b], z[b])), x, values)
     if kind == "heteroscedastic":
         return varying
     half = math.log(float(np.mean(squared[a])))

@@ -17,7 +17,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass, replace
-from typing import Any, Callable, List, Optional, Sequence, Tuple
+from typing import Any, Callable, List, Optional, Sequence, Set, Tuple
 
 import numpy as np
 import tqdm
@@ -382,8 +382,9 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         fit, (x, y) = fits[m][o], rows_data[m]
         refitted = refit_constants(fit.expression, cut(x, o), y[:, o])
         fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
-    own_symbols = str(settings.regressor.get("allowed_symbols", ""))
-    searched = {s.strip() for sets in settings.operator_sets or (None,) for s in str(sets or own_symbols).split(",")}
+    own_symbols = _symbol_set(settings.regressor.get("allowed_symbols", ""))
+    searched = set().union(*(own_symbols if sets is None else _symbol_set(sets)
+                             for sets in settings.operator_sets or (None,)))
     _log_undescribed(fits, rows_data, cut, names, hinges_searched=bool({"fmin", "fmax"} & searched))
     held_out = [(x[:, :width], y) for x, y in held_out]
     inside = [(x[:, :width], y) for x, y in inside]
@@ -425,8 +426,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
              "" if shell is None else f", {len(shell[1])} in the held-out shell", wall, dict(zip(names, sizes)),
              n_members, dict(zip(names, kept)))
     if settings.operator_sets:
-        base = {s.strip() for s in str(settings.regressor.get("allowed_symbols", "")).split(",")}
-        extra = {s.strip() for sets in settings.operator_sets if sets for s in sets.split(",")} - base
+        extra = searched - own_symbols
         uses = [sum(any(n[0] in extra for n in fits[m][o].expression.nodes) for m in range(n_members))
                 for o in range(n_outputs)]
         log.info("laws with %s (of %d members): %s", ",".join(sorted(extra)), n_members, dict(zip(names, uses)))
@@ -451,6 +451,11 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                        target_low=all_y.min(axis=0), target_high=all_y.max(axis=0), target_mean=all_y.mean(axis=0),
                        rows=[len(y) for _, y in finite_data], dropped_rows=dropped, time_bound_fits=time_bound,
                        wall_s=wall)
+
+
+def _symbol_set(symbols: object) -> Set[str]:
+    """The operator symbols of an ``allowed_symbols`` string."""
+    return {s.strip() for s in str(symbols).split(",") if s.strip()}
 
 
 def _log_undescribed(fits: List[List[OutputFit]], rows_data: Sequence[Rows],
