@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import List, Optional
 
 import numpy as np
+import pytest
 import torch
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
@@ -27,6 +28,23 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 # Planning batches in tests are small; one thread keeps the 2-core CI machine predictable.
 torch.set_num_threads(1)
+
+
+def _seed_global_generators() -> None:
+    np.random.seed(0)
+    torch.manual_seed(0)
+
+
+# Every module and every test starts from the same global random state, whatever ran before it in
+# its process: pytest-xdist (`make test`) runs each worker's files in an order of its own.
+@pytest.fixture(autouse=True, scope="module")
+def _seeded_module():
+    _seed_global_generators()
+
+
+@pytest.fixture(autouse=True)
+def _seeded_test():
+    _seed_global_generators()
 
 # Small Operon searches (well under a second each) used wherever a test needs a real fit.
 TINY_OPERON = {

@@ -105,7 +105,7 @@ def test_the_epistemic_variance_is_zero_on_the_data_and_grows_beyond_it_per_inpu
 def test_a_gaussian_ensemble_with_epistemic_variance_is_uncertain_beyond_its_data_only(tmp_path):
     rng = np.random.default_rng(0)
     x = torch.tensor(rng.uniform(-1, 1, (2, 200, 2)))
-    y = torch.stack([0.5 * x[..., 1] + 0.05 * torch.randn(2, 200, dtype=torch.float64), torch.sin(x[..., 0])], -1)
+    y = torch.stack([0.5 * x[..., 1] + 0.05 * torch.tensor(rng.standard_normal((2, 200))), torch.sin(x[..., 0])], -1)
     models = {}
     for epistemic in (0.0, 1.0):
         model = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, ensemble_size=2, noise={"model": "constant",

@@ -2,10 +2,10 @@
 member did not train on (its out-of-bag rows).
 
 A noise model is an expression for the log-variance: a constant (homoscedastic), or a searched
-function of the inputs (heteroscedastic, bounded to the range of its values on its rows), fitted to ``log(r^2)`` of the residuals ``r`` plus
-``-E[log chi^2_1]``, which makes it an estimate of ``log sigma^2(x)``. ``auto`` keeps the
-heteroscedastic one only where it predicts held-out residuals better (lower Gaussian negative
-log-likelihood on the other half of the rows).
+function of the inputs (heteroscedastic, bounded to the range of its values on its rows), fitted to
+``log(r^2)`` of the residuals ``r`` plus ``-E[log chi^2_1]``, which makes it an estimate of
+``log sigma^2(x)``. ``auto`` keeps the heteroscedastic one only where it predicts held-out
+residuals better (lower Gaussian negative log-likelihood on the other half of the rows).
 """
 import math
 from typing import Callable, Tuple
@@ -36,7 +36,8 @@ def within_range(logvar: Expression, x: np.ndarray, values: Values) -> Expressio
     (a square or an exponential of an input grows without bound), and PETS would sample rewards and
     states from that guess. As MBRL-lib's Gaussian MLP bounds its log-variance by a learned
     minimum and maximum, the noise here stays within what the rows showed; growth beyond the data
-    is ``noise.epistemic``'s, stated and separate. Unchanged where no value is finite.
+    is ``noise.epistemic``'s, stated and separate. A constant law, or one with no finite value on
+    ``x``, is returned as it is.
     """
     fitted = values(logvar, x)
     fitted = fitted[np.isfinite(fitted)]
