@@ -46,6 +46,7 @@ def _seeded_module():
 def _seeded_test():
     _seed_global_generators()
 
+
 # Small Operon searches (well under a second each) used wherever a test needs a real fit.
 TINY_OPERON = {
     "_target_": "mbrl_symbolic.regressors.OperonRegressor",

@@ -66,8 +66,9 @@ def termination_function(name: str) -> Callable:
 
     modules = (mbrl.env.termination_fns, termination_fns)
     for module in modules:
-        if name in _functions(module):
-            return _functions(module)[name]
+        found = _functions(module).get(name)
+        if found is not None:
+            return found
     if "." in name:
         try:
             return hydra.utils.get_method(name)
