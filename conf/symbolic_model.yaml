@@ -15,9 +15,7 @@ dynamics_model:
     target_is_delta: ${algorithm.target_is_delta}
     learned_rewards: ${algorithm.learned_rewards}
     no_delta_list: ${oc.select:overrides.no_delta_list,null}
-    normalized_inputs: ${algorithm.normalize}
     obs_process_fn: ${oc.select:overrides.obs_process_fn,null}
-  deprecated_overrides: ${oc.select:overrides,null}
 
 # The ensemble standardises inputs itself and folds that back into its equations, which are
 # therefore in the environment's raw variables; the wrapper must not normalise a second time.

@@ -7,6 +7,7 @@ import torch
 from omegaconf import OmegaConf
 
 from mbrl_symbolic.checks import ConfigError, check_number
+from mbrl_symbolic.settings import refuse_release_01_keys
 
 
 def default_device() -> str:
@@ -41,6 +42,15 @@ def validate(cfg: omegaconf.DictConfig, env: gym.Env) -> None:
         ConfigError: listing every problem found, each with its key and the valid values.
     """
     problems: List[str] = []
+    target = str(OmegaConf.select(cfg, "dynamics_model._target_", default=""))
+    if target.startswith("mbrl_symbolic."):
+        try:
+            refuse_release_01_keys(OmegaConf.select(cfg, "overrides", default=None))
+        except ConfigError as e:
+            problems.append(str(e))
+        if OmegaConf.select(cfg, "algorithm.normalize", default=False):
+            problems.append("algorithm.normalize=true: SymbolicEnsemble standardises its inputs itself and writes its "
+                            "equations in the environment's raw variables; set algorithm.normalize=false.")
     for key, bounds in _NUMBER_KEYS:
         value = OmegaConf.select(cfg, key, default=None)
         try:
@@ -48,7 +58,6 @@ def validate(cfg: omegaconf.DictConfig, env: gym.Env) -> None:
                 check_number(key, value, **bounds)
         except ConfigError as e:
             problems.append(str(e))
-    target = str(OmegaConf.select(cfg, "dynamics_model._target_", default=""))
     lr = OmegaConf.select(cfg, "overrides.model_lr", default=None)
     # MBRL-lib trains its own models with Adam at this rate; the symbolic model does not use it.
     if lr is not None and not target.startswith("mbrl_symbolic.") and not (

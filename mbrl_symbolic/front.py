@@ -53,6 +53,8 @@ def select_from_front(front: List[FrontEntry], rule: str, squared_errors: Option
     errors ``one_se``, ``paired_se`` and ``best`` fall back to ``bic``, and without criteria ``bic``
     and ``mdl`` fall back to ``best``; with neither, the first (smallest) candidate.
     """
+    if rule not in SELECTION_RULES:
+        raise ValueError(f"unknown selection rule {rule!r}; use one of {', '.join(SELECTION_RULES)}")
     held_out = not any(math.isnan(e.error) for e in front)
     if rule in ("bic", "mdl") and not all(rule in e.criteria for e in front):
         rule = "best" if held_out else "first"

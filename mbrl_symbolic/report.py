@@ -27,7 +27,7 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
            fit_rounds: int, digits: int = 4, fronts: Sequence[Sequence[Sequence[FrontEntry]]] = (),
            logvars: Sequence[Sequence[Expression]] = (),
            held_out: Sequence[Sequence[Sequence[float]]] = (),
-           reward_laws: Sequence[Expression] = ()) -> Dict[str, Any]:
+           reward_laws: Sequence[Expression] = (), time_bound_fits: int = 0) -> Dict[str, Any]:
     """Every member's equations as text and LaTeX, with the elites marked, each output's
     candidates (``fronts[m][o]``) as size, held-out mean squared error and equation, and the noise
     models of a probabilistic ensemble (``equations.json``).
@@ -46,6 +46,8 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
         reward_laws: per member, its reward law over the inputs and the next observation, which
             ``members[m][-1]`` composes with the member's dynamics laws, as ``reward_law: {equation,
             latex}``; empty: none.
+        time_bound_fits: searches that the wall-time safety net stopped (their laws depend on the
+            machine's speed), as ``time_bound_fits``.
     """
     entries = []
     for m, outputs in enumerate(members):
@@ -71,7 +73,7 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
                                "equation": str(variables.equation(o, c.expression, digits).rhs)} for c in front]
                 for o, (eq, front) in enumerate(zip(eqs, fronts[m]))}
     return {"fit_rounds": fit_rounds, "elite_models": list(elites), "inputs": list(variables.inputs),
-            "members": entries}
+            "time_bound_fits": int(time_bound_fits), "members": entries}
 
 
 def _shown(value: Optional[float]) -> str:
@@ -85,6 +87,10 @@ def _finite(value: float) -> Optional[float]:
 def markdown(report: Dict[str, Any]) -> str:
     """The elites' equations of a :func:`report` as Markdown with LaTeX (``equations.md``)."""
     lines = [f"# Learned equations after fit {report['fit_rounds']}", ""]
+    if report.get("time_bound_fits"):
+        lines += [f"**Warning:** {report['time_bound_fits']} searches stopped at the wall-time safety net "
+                  "(dynamics_model.budget.fit_time_limit): these laws depend on this machine's speed, not on the seed "
+                  "and the data alone.", ""]
     for entry in report["members"]:
         if entry["elite"]:
             lines += [f"## Member {entry['member']} (elite)", ""]

@@ -1,5 +1,6 @@
 """The symbolic model's settings: one typed dataclass per group a user thinks in, each knob defined
-and documented once, here.
+and documented once, here. The model, the fitting code (:class:`~mbrl_symbolic.fitting.FitSettings`
+holds these groups themselves) and the checks all read them from here.
 
 The groups are Hydra structured configs (:func:`register_configs`): ``dynamics_model=symbolic``
 composes onto :class:`SymbolicEnsembleConfig`, so Hydra rejects an unknown key, a value of the
@@ -9,14 +10,16 @@ Value ranges are checked when a group is built (``__post_init__``), with a
 generated from the ``doc`` metadata of these fields (``tests/test_settings.py`` checks it).
 
 Per-environment values live in ``conf/symbolic_overrides/<overrides>.yaml`` (package
-``dynamics_model``), which ``dynamics_model=symbolic`` loads when it exists for the chosen
-``overrides=<overrides>``; command-line values still win.
+``dynamics_model``), which every symbolic ``dynamics_model`` option loads when it exists for the
+chosen ``overrides=<overrides>``; command-line values still win.
 """
 import enum
+import os
 from dataclasses import dataclass, field, fields
-from typing import Any, List, Optional
+from typing import Any, Dict, List, Mapping, Optional
 
-from omegaconf import MISSING
+import omegaconf
+from omegaconf import MISSING, OmegaConf
 
 from mbrl_symbolic.checks import ConfigError, check_number
 
@@ -34,6 +37,11 @@ def _check(key: str, value: Any, low: float = 0.0, integer: bool = False, strict
     check_number(f"{DYNAMICS_MODEL}.{key}", value, low=low, integer=integer, strict=strict, optional=optional)
 
 
+def cpu_count() -> int:
+    """The cores this process may run on (its affinity mask where the OS has one)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 class SelectionRule(str, enum.Enum):
     """How one expression is chosen from a search's candidates (see
     :func:`mbrl_symbolic.front.select_from_front`)."""
@@ -47,7 +55,7 @@ class SelectionRule(str, enum.Enum):
 
 class Holdout(str, enum.Enum):
     """Which held-out rows choose each member's expression (see
-    :func:`mbrl_symbolic.fitting.round.shell_split`)."""
+    :func:`mbrl_symbolic.fitting.rows.shell_split`)."""
 
     out_of_bag = "out_of_bag"
     shell = "shell"
@@ -70,35 +78,31 @@ class NoiseModel(str, enum.Enum):
     auto = "auto"
 
 
-class EvaluatorName(str, enum.Enum):
-    compiled = "compiled"
-    torch = "torch"
-
-
 @dataclass
 class BudgetConfig:
-    """How much searching one training round may do (the regressor's own budget, e.g. Operon's
-    evaluations, is set in ``dynamics_model.regressor``)."""
+    """How much searching one training round does. One search's own budget is the regressor's
+    (Operon's ``regressor.row_evaluations``: a count of evaluations, the same on every machine)."""
 
-    fit_time_limit: Optional[float] = _doc(
-        "Wall-clock seconds one training round (all members and outputs) may take; each fit's max_time "
-        "comes from it. A safety net far above a normal round; null: no limit.", 900.0)
     search_rows: Optional[int] = _doc(
         "Each search sees at most this many of a member's rows; the chosen law's constants are then fitted "
-        "on all of them, so a round's cost stops growing with the data. null: all rows.", 1000)
+        "on all of them, so a round's cost stops growing with the data. Lower it when rounds on a large buffer "
+        "are too slow; null: all rows.", 1000)
     max_searches: Optional[int] = _doc(
-        "The most searches one round runs. Where one per member and output would be more, the members share "
-        "them: each output gets max(1, max_searches // outputs) searches on all members' rows together (less the "
-        "held-out shell), and at least one per operator set of selection.alternative_symbols; every member "
-        "chooses among their candidates on the shell and refits the law's constants on its own rows, so a "
-        "round's cost stops growing with the ensemble (needs selection.holdout=shell and selection.pool=true). "
-        "The default gives HalfCheetah-v4's 18 outputs one search each (a round at 1,000 rows: 117-166 s on 2 "
-        "cores, docs/bench.md). null: one search per member and output.", 18)
+        "The most searches one round runs. Where one per member and output would be more, each output gets "
+        "max(1, max_searches // outputs) searches on all members' rows together (less the held-out shell), "
+        "every member choosing among their candidates and refitting the law's constants on its own rows "
+        "(needs selection.holdout=shell). Raise it on a machine with more cores for members that differ more; "
+        "null: one search per member and output.", 18)
+    fit_time_limit: Optional[float] = _doc(
+        "A safety net, in wall-clock seconds, for one training round; by default far above any round measured, "
+        "so that the equations depend on the seed and the data only. When it fires, the searches it stopped "
+        "depend on this machine's speed, and the round says so with a warning and in equations.md. null: none.",
+        3600.0)
 
     def __post_init__(self):
-        _check("budget.fit_time_limit", self.fit_time_limit, strict=True)
         _check("budget.search_rows", self.search_rows, low=2, integer=True)
         _check("budget.max_searches", self.max_searches, low=1, integer=True)
+        _check("budget.fit_time_limit", self.fit_time_limit, strict=True)
 
 
 @dataclass
@@ -106,52 +110,21 @@ class SelectionConfig:
     """How each member's expression is chosen from the search's candidates, on held-out rows."""
 
     rule: SelectionRule = _doc(
-        "one_se: the smallest candidate within one standard error of the lowest held-out error; paired_se: "
-        "the smallest candidate whose row-by-row excess error over the lowest is within its own standard "
-        "error (rows that every candidate misses alike, such as a joint limit, cancel); best: the lowest "
-        "held-out error; bic, mdl: the lowest criterion. paired_se by default (measured: InvertedPendulum's best "
-        "episodes 567, 1000, 344 against one_se's 208, 299, 344; CartPole, the toy, noisy CartPole and textbook "
-        "systems unchanged; worse than one_se in the first hour of PETS on HalfCheetah, seeds 0 and 1, and Hopper, "
-        "seeds 0 and 2 (mixed in seed 1), where both rules' laws mislead the planner: docs/results.md sections "
-        "15-17).",
+        "paired_se: the smallest candidate whose row-by-row excess error over the lowest is within its own "
+        "standard error (rows that every candidate misses alike, such as a joint limit, cancel); one_se: the "
+        "smallest within one standard error of the lowest held-out error; best: the lowest held-out error; "
+        "bic, mdl: the lowest criterion. Change it to trade a law's size against its accuracy.",
         SelectionRule.paired_se)
     holdout: Holdout = _doc(
-        "shell: the rows whose observations lie farthest from the data's centre (shell_fraction of them) are "
-        "held out of the search, which stops and chooses on them, so the chosen law must hold beyond the rows "
-        "it was fitted on; its constants are then refitted on all the member's rows (a Huber loss, so that the "
-        "few rows a law cannot describe, such as a joint limit's, do not pull it off the rest). out_of_bag: the rows "
-        "other members drew, interleaved with the member's own.", Holdout.shell)
-    pool: bool = _doc(
-        "Each member chooses among every member's candidates for an output (on its own held-out rows, constants "
-        "then refitted on its own rows), so a law one member's search found serves all; false: its own only.",
-        True)
+        "shell: the rows whose observations lie farthest from the data's centre are held out of the search, "
+        "which stops and chooses on them, so the chosen law must hold beyond the rows it was fitted on; its "
+        "constants are then refitted on all the member's rows. out_of_bag: the rows other members drew. "
+        "Change it for data with no outer region that matters (e.g. a fixed grid).", Holdout.shell)
     alternative_symbols: Optional[str] = _doc(
-        "Operators (Operon symbols, comma-separated; e.g. fmin,fmax for joint limits, clips and contacts) "
-        "that every other search of an output adds to regressor.allowed_symbols (odd members, or odd shared "
-        "searches). The pooled choice on the held-out rows keeps a law with them only where it is the smallest "
-        "within the rule's reach (a standard error), so a kink in the data becomes part of the law while "
-        "smooth laws stay smooth (budget.max_searches gives each operator set a search); each round's log names "
-        "the outputs whose laws leave rows they do not describe, where to try it. null: every "
-        "search uses allowed_symbols (the default: measured, fmin,fmax cost the toy's reward law in one seed "
-        "of three; on Hopper-v4 with paired_se they raised the median episode in 2 of 2 seeds, 154 and 178 "
-        "against 51 and 81, with first rounds twice as long: docs/results.md section 18).")
-    refit_candidates: bool = _doc(
-        "Before the choice, refit every candidate's constants on the rows its search saw, so that each is "
-        "judged on the held-out rows as it would be used (the chosen law's constants are refitted anyway); "
-        "a search's few local-search steps per evaluation leave a law's constants short, and a law with the "
-        "right form then loses to a larger local fit; constants the refit cannot tell from zero are then removed "
-        "(docs/results.md section 23). false: candidates keep the search's constants and terms.", True)
-    shell_fraction: float = _doc(
-        "The fraction of the distinct rows that form the shell (with fewer than 3 such rows a round uses "
-        "out_of_bag).", 0.2)
-    pole_margin: Optional[float] = _doc(
-        "With `div` among the symbols: pass over candidates whose divisor has a zero in the data's box "
-        "widened by this fraction of its width on each side, where the planner samples. null: keep them.", 0.5)
-
-    def __post_init__(self):
-        _check("selection.pole_margin", self.pole_margin)
-        check_number(f"{DYNAMICS_MODEL}.selection.shell_fraction", self.shell_fraction, low=0, high=1, strict=True,
-                     strict_high=True)
+        "Operators (Operon symbols, comma-separated; e.g. fmin,fmax for joint limits, clips and contacts) that "
+        "every other search of an output adds to regressor.allowed_symbols; the held-out choice keeps a law "
+        "with them only where it is the smallest within the rule's reach. Set it when a round's log names "
+        "outputs whose laws leave rows they do not describe. null: every search uses allowed_symbols.")
 
 
 @dataclass
@@ -160,31 +133,27 @@ class ReuseConfig:
 
     tolerance: Optional[float] = _doc(
         "Before searching, keep last round's law (constants refitted on the member's new rows) when its "
-        "held-out error is at most (1 + tolerance) x what it was in the round it was searched. null: search every "
-        "output every round.", 1.0)
-    min_r2: Optional[float] = _doc(
-        "A law is kept only while its R2 on those held-out rows is at least this as well: below it the output "
-        "is searched again on the round's data, however little the law's error grew (a law that was poor when "
-        "it was found would otherwise be kept for good). null: no floor.")
+        "held-out error is at most (1 + tolerance) x what it was in the round it was searched. Lower it for "
+        "models that must follow changing data closely; null: search every output every round.", 1.0)
 
     def __post_init__(self):
         _check("reuse.tolerance", self.tolerance)
-        check_number(f"{DYNAMICS_MODEL}.reuse.min_r2", self.min_r2, low=0, high=1, optional=True)
 
 
 @dataclass
 class BackendConfig:
-    """Where a round's fits run; every backend gives the same equations for the same seed."""
+    """Where a round's fits run; every backend gives the same equations for the same seed, and
+    each uses the machine's cores as it finds them."""
 
     name: FitBackendName = _doc(
-        "serial (one fit after another, here), processes (n_jobs worker processes; set "
-        "regressor.n_threads=1 then) or ray (Ray tasks on ray_address, or a local instance of n_jobs CPUs).",
+        "serial (one fit after another, each on every core), processes (one worker process per core, one "
+        "thread each) or ray (Ray tasks of one CPU each, on the cluster of the RAY_ADDRESS environment "
+        "variable, else on a local instance). Change it on machines with many cores, or to fit on a cluster.",
         FitBackendName.serial)
-    n_jobs: int = _doc("Fits at a time for processes and a local Ray instance.", 2)
-    ray_address: Optional[str] = _doc("The Ray cluster to join (ray.init(address=...)); null: a local instance.")
 
-    def __post_init__(self):
-        _check("backend.n_jobs", self.n_jobs, low=1, integer=True, optional=False)
+    def threads_per_fit(self) -> int:
+        """Each fit's threads: every core for serial fits, one where fits run side by side."""
+        return cpu_count() if self.name == FitBackendName.serial else 1
 
 
 @dataclass
@@ -194,28 +163,13 @@ class PriorsConfig:
     # Any, not Dict: OmegaConf 2.3 cannot merge a command-line mapping into a typed dict node in struct mode.
     known_equations: Optional[Any] = _doc(
         "Output name (as equations print it, without the prime; `reward`) -> its next-value equation, e.g. "
-        "{x: 'x + 0.02*x_dot'}. Such outputs are not searched.")
+        "{x: 'x + 0.02*x_dot'}. Such outputs are not searched. Set it for the parts of the physics you know.")
     known_mode: KnownMode = _doc(
         "fixed: known equations as written; refit: as structures whose constants are fitted on each "
-        "member's rows.", KnownMode.fixed)
+        "member's rows (when you know the form but not the constants).", KnownMode.fixed)
     seed_equations: Optional[Any] = _doc(
-        "Output name -> equations that join the search's candidates (constants refitted) before selection.")
-
-
-@dataclass
-class MultistepConfig:
-    """Constants tuned for the planner's open-loop rollouts."""
-
-    horizon: int = _doc(
-        "More than 1: after the search, fine-tune each member's constants on open-loop rollouts of this many "
-        "steps along the first two thirds of the training trajectories, the one-step error kept in the loss; "
-        "kept where they roll out better on the last thirds and no out-of-bag one-step error more than "
-        "doubles. Needs unbroken trajectories (overrides.validation_ratio=0); 1 fits one-step errors only.", 1)
-    iterations: int = _doc("L-BFGS iterations of that fine-tuning, which bound its cost.", 50)
-
-    def __post_init__(self):
-        _check("multistep.horizon", self.horizon, low=1, integer=True, optional=False)
-        _check("multistep.iterations", self.iterations, low=1, integer=True, optional=False)
+        "Output name -> equations that join the search's candidates (constants refitted) before selection: "
+        "a guess the held-out rows may confirm.")
 
 
 @dataclass
@@ -225,70 +179,27 @@ class NoiseConfig:
     model: Optional[NoiseModel] = _doc(
         "Each output also gets a log-variance fitted on the residuals of its mean on the member's out-of-bag "
         "rows: constant, heteroscedastic (a searched function of the inputs, kept within the range of its values "
-        "on those rows, so the noise beyond the data is what the data showed) or auto (heteroscedastic where "
-        "it predicts held-out residuals better). forward then returns (mean, logvar), the planner samples "
-        "from it, and scores and elites use the Gaussian NLL. null: a deterministic ensemble.")
-    epistemic: float = _doc(
-        "With a noise model: each output's variance also grows with the distance of the input beyond the box "
-        "of the member's fitted inputs (per input, in its standard deviations d), by epistemic x the target's "
-        "variance x (1 - exp(-d^2/2)), so the planner's particles spread where the model has no data. 0: off "
-        "(the default: 0.1 and 1 did worse on the toy and Pendulum-v1 and no better on InvertedPendulum-v4, "
-        "CartPole or MountainCarContinuous-v0, docs/results.md section 28). A deterministic ensemble has no "
-        "variance to add it to; its members' disagreement is its spread.", 0.0)
-
-    def __post_init__(self):
-        _check("noise.epistemic", self.epistemic, optional=False)
-
-
-@dataclass
-class EvaluatorConfig:
-    """How predictions are computed and guarded."""
-
-    name: EvaluatorName = _doc(
-        "compiled: the planner's no-grad CPU calls run as one C function per round (the torch path where no "
-        "C compiler is found); torch: traced torch graphs only.", EvaluatorName.compiled)
-    threads: int = _doc(
-        "Threads of the compiled path's C loop for the planner's batches (a batch is split into chunks of "
-        "at least 2048 rows); 2 uses both cores of a 2-core machine, which the search leaves idle while PETS "
-        "plans. The torch path uses torch_num_threads.", 2)
-    output_clip_margin: float = _doc(
-        "Predictions are clipped to the training targets' range widened by this many times its width "
-        "(a NaN or inf becomes the target mean), so no runaway value reaches the planner.", 10.0)
-
-    def __post_init__(self):
-        _check("evaluator.threads", self.threads, low=1, integer=True, optional=False)
-        _check("evaluator.output_clip_margin", self.output_clip_margin, strict=True, optional=False)
+        "on those rows) or auto (heteroscedastic where it predicts held-out residuals better). The planner then "
+        "samples from it, and scores and elites use the Gaussian NLL. Set it for noisy systems; null: a "
+        "deterministic ensemble.")
 
 
 @dataclass
 class VariablesConfig:
-    """What the inputs and outputs are: MBRL-lib's wrapper settings and the names in equations."""
+    """What the inputs and outputs are: the names in equations, and MBRL-lib's wrapper settings."""
 
     obs_names: Optional[List[str]] = _doc(
-        "Observation names in equations; null: the environment's documented names where known "
+        "Observation names in equations; by default the environment's documented names where known "
         "(mbrl_symbolic.variables.KNOWN), else obs_0, obs_1, ...")
-    act_names: Optional[List[str]] = _doc("Action names in equations; null: as obs_names, act_0, ...")
-    env: Optional[str] = _doc("The environment's name (overrides.env), for its variable names.")
-    target_is_delta: bool = _doc("Whether observation outputs are deltas (algorithm.target_is_delta).", True)
-    learned_rewards: bool = _doc("Whether the last output is the reward (algorithm.learned_rewards).", True)
-    no_delta_list: Optional[List[int]] = _doc("Observation outputs that are next values, not deltas.")
-    normalized_inputs: bool = _doc(
-        "Whether MBRL-lib's wrapper normalises the inputs (algorithm.normalize); must be false: the model "
-        "standardises itself and writes its equations in the environment's raw variables.", False)
+    act_names: Optional[List[str]] = _doc("Action names in equations; by default as obs_names, act_0, ...")
+    env: Optional[str] = _doc("The environment's name (from overrides.env), for its documented variable names.")
+    target_is_delta: bool = _doc("Whether observation outputs are deltas (from algorithm.target_is_delta).", True)
+    learned_rewards: bool = _doc("Whether the last output is the reward (from algorithm.learned_rewards).", True)
+    no_delta_list: Optional[List[int]] = _doc(
+        "Observation outputs that are next values, not deltas (from overrides.no_delta_list).")
     obs_process_fn: Optional[str] = _doc(
-        "The wrapper's obs_process_fn, if any; the inputs are then named u_0, u_1, ... in equations.")
-    reward_over_next_state: bool = _doc(
-        "Whether a learned reward is searched over the next observation as well as [obs, act] (gymnasium's "
-        "rewards mostly depend on where a step ends: a forward speed, a position), and each member then puts "
-        "its own dynamics laws in for the next observation, so that the model still maps [obs, act] to the "
-        "reward and the planner scores the states it predicts; equations.md shows the reward over the next "
-        "observation. Needs the raw observation among the inputs (no obs_process_fn: otherwise the reward "
-        "is searched over the inputs alone). false: over [obs, act].", True)
-
-    def __post_init__(self):
-        if self.normalized_inputs:
-            raise ConfigError("algorithm.normalize=true: SymbolicEnsemble standardises its inputs itself and writes "
-                              "its equations in the environment's raw variables; set algorithm.normalize=false.")
+        "The wrapper's obs_process_fn, if any (from overrides.obs_process_fn); the inputs are then named "
+        "u_0, u_1, ... in equations.")
 
 
 @dataclass
@@ -301,12 +212,67 @@ class Groups:
     reuse: ReuseConfig = field(default_factory=ReuseConfig)
     backend: BackendConfig = field(default_factory=BackendConfig)
     priors: PriorsConfig = field(default_factory=PriorsConfig)
-    multistep: MultistepConfig = field(default_factory=MultistepConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
-    evaluator: EvaluatorConfig = field(default_factory=EvaluatorConfig)
 
 
 GROUPS = {f.name: f.default_factory for f in fields(Groups)}
+
+# Release 0.1's names (overrides.<old>), which version 1.0 refuses with the key to use instead.
+# Any other overrides.symbolic_<key> was a regressor key: dynamics_model.regressor.<key>.
+RENAMED = {
+    "symbolic_fit_time_limit": "budget.fit_time_limit",
+    "symbolic_search_rows": "budget.search_rows",
+    "symbolic_model_selection": "selection.rule",
+    "symbolic_reuse_tolerance": "reuse.tolerance",
+    "symbolic_fit_backend": "backend.name",
+    "symbolic_noise_model": "noise.model",
+    "known_equations": "priors.known_equations",
+    "known_equations_mode": "priors.known_mode",
+    "seed_equations": "priors.seed_equations",
+    "obs_names": "variables.obs_names",
+    "act_names": "variables.act_names",
+}
+# Keys that version 1.0 removed, with where their setting went.
+REMOVED = {
+    "symbolic_pole_margin": "the pole check is part of the fit (mbrl_symbolic.fitting.FitSettings.pole_margin)",
+    "symbolic_ray_address": "Ray joins the cluster of the RAY_ADDRESS environment variable",
+    "symbolic_n_jobs": "the processes and Ray backends run one fit per core",
+    "symbolic_multistep_horizon": "multi-step constants were removed in 1.0 (docs/results.md section 9)",
+    "symbolic_multistep_iterations": "multi-step constants were removed in 1.0 (docs/results.md section 9)",
+}
+
+
+def refuse_release_01_keys(overrides: Optional[Mapping[str, Any]]) -> None:
+    """Raises a :class:`ConfigError` naming each release-0.1 key set in the run's ``overrides``
+    node and the key that replaces it."""
+    problems = []
+    for old in list(overrides or ()):
+        new = RENAMED.get(old) or (f"regressor.{old[len('symbolic_'):]}"
+                                   if old.startswith("symbolic_") and old not in REMOVED else None)
+        if new is not None:
+            problems.append(f"overrides.{old} was removed in mbrl-symbolic 1.0: set dynamics_model.{new} (per "
+                            f"environment: conf/symbolic_overrides/"
+                            f"{'<regressor>/' if new.startswith('regressor.') else ''}<overrides>.yaml)")
+        elif old in REMOVED:
+            problems.append(f"overrides.{old} was removed in mbrl-symbolic 1.0: {REMOVED[old]}")
+    if problems:
+        raise ConfigError("; ".join(problems) + ".")
+
+
+def build_groups(values: Mapping[str, Any]) -> Groups:
+    """Each group from a dataclass instance, a mapping or a DictConfig (Hydra's node), or None for
+    its defaults; a :class:`ConfigError` names a key that cannot work."""
+    built: Dict[str, Any] = {}
+    for name, cls in GROUPS.items():
+        value = values.get(name)
+        try:
+            built[name] = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cls), {} if value is None else value))
+        except ConfigError:
+            raise
+        except (omegaconf.errors.OmegaConfBaseException, ValueError) as e:
+            key = ".".join(filter(None, [DYNAMICS_MODEL, name, getattr(e, "full_key", None)]))
+            raise ConfigError(f"{key}: {str(getattr(e, 'msg', None) or e).splitlines()[0]}") from None
+    return Groups(**built)
 
 
 @dataclass
@@ -325,8 +291,6 @@ class SymbolicEnsembleConfig(Groups):
     seed: int = _doc("Run seed; each fit is seeded from (seed, member, output, round).", 0)
     regressor: Any = _doc("The regressor node (symbolic_regressor group: operon, operon_paper, sindy).",
                           default_factory=dict)
-    # The run's `overrides` node, read only for the `overrides.symbolic_*` names of release 0.1.
-    deprecated_overrides: Optional[Any] = None
 
 
 def register_configs() -> None:
@@ -348,8 +312,7 @@ def markdown_table() -> str:
             default = f.default.value if isinstance(f.default, enum.Enum) else f.default
             choices = f" ({', '.join(c.value for c in _enum_of(f.type))})" if _enum_of(f.type) else ""
             text = "null" if default is None else str(default).lower() if isinstance(default, bool) else default
-            lines.append(f"| `{group}.{f.name}` | `{text}`{choices} "
-                         f"| {f.metadata['doc']} |")
+            lines.append(f"| `{group}.{f.name}` | `{text}`{choices} | {f.metadata['doc']} |")
     return "\n".join(lines) + "\n"
 
 

@@ -2,6 +2,7 @@
 a sample of the rows, and the progress bar; all with real Operon fits."""
 import json
 import os
+import time
 
 import numpy as np
 import omegaconf
@@ -10,10 +11,12 @@ import torch
 
 from conftest import TINY_OPERON, toy_transitions
 from mbrl_symbolic import SymbolicEnsemble
-from mbrl_symbolic.backends import FitError, make_backend
+from mbrl_symbolic.backends import BACKENDS, FitError, SerialBackend
 from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round, refit_constants
+from mbrl_symbolic.fitting.jobs import run_jobs
+from mbrl_symbolic.settings import BudgetConfig
 from mbrl_symbolic.regressors import SINDyRegressor
 
 SEARCH = dict(TINY_OPERON, objectives=["r2", "length"], chunks=2)
@@ -38,7 +41,7 @@ def test_every_backend_gives_the_serial_equations(backend, n_jobs):
     settings = FitSettings(omegaconf.OmegaConf.create(SEARCH))
     data = _data()
     serial = fit_round(data, settings, seed=3, round_index=0)
-    parallel = make_backend(backend, n_jobs)
+    parallel = BACKENDS[backend](n_jobs)
     try:
         other = fit_round(data, settings, seed=3, round_index=0, backend=parallel)
     finally:
@@ -69,7 +72,7 @@ class FailingRegressor(SINDyRegressor):
 def test_a_failing_fit_is_one_clear_error_and_nothing_is_half_updated(backend, kill, message):
     regressor = {"_target_": "test_backends.FailingRegressor", "kill": kill}
     ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=regressor, ensemble_size=2,
-                           backend={"name": backend, "n_jobs": 2}, variables={"obs_names": ["s"], "act_names": ["a"]})
+                           backend={"name": backend}, variables={"obs_names": ["s"], "act_names": ["a"]})
     before = ens.get_extra_state()
     rows = _data(60, 2)
     ens.update(torch.tensor(np.stack([r[0][:40] for r in rows])), target=torch.tensor(np.stack([r[1][:40] for r in rows])))
@@ -116,7 +119,7 @@ def test_a_kept_law_is_measured_against_its_error_when_searched_so_it_cannot_dri
         y = x[:, :1] + np.sqrt(noise_variance) * rng.standard_normal((n, 1))
         return [canonical_rows(x[i], y[i]) for i in rng.integers(0, n, (2, n))]
 
-    settings = FitSettings(omegaconf.OmegaConf.create(SEARCH), reuse_tolerance=1.0)
+    settings = FitSettings(omegaconf.OmegaConf.create(SEARCH))
     searched = [[0.01], [0.01]]  # its held-out error in the round it was searched
     second = fit_round(members(0.015), settings, seed=0, round_index=1, previous=([[law], [law]], searched))
     assert all(r[0] for r in second.reused), second.errors
@@ -124,22 +127,6 @@ def test_a_kept_law_is_measured_against_its_error_when_searched_so_it_cannot_dri
     # 2.5x its error when searched: searched again, although within 2x of the 0.015 of the round before
     third = fit_round(members(0.025), settings, seed=0, round_index=2, previous=(second.members, second.errors))
     assert not any(r[0] for r in third.reused), third.errors
-
-
-def test_a_law_below_the_r2_floor_is_searched_again_however_little_its_error_grew():
-    rng = np.random.default_rng(4)
-    x = rng.uniform(-1, 1, (3000, 2))
-    # The law's held-out R2: about 0.25 on out-of-bag rows, 0.4 on the shell (x_0 farther out there).
-    y = x[:, :1] + rng.standard_normal((3000, 1))
-    data = [canonical_rows(x[i], y[i]) for i in rng.integers(0, 3000, (2, 3000))]
-    previous = ([[Expression((("var", 0),), 2)]] * 2, [[1.0], [1.0]])  # as poor when it was searched
-
-    def kept(min_r2):
-        settings = FitSettings(omegaconf.OmegaConf.create(SEARCH), reuse_tolerance=1.0, reuse_min_r2=min_r2)
-        return [r[0] for r in fit_round(data, settings, seed=0, round_index=1, previous=previous).reused]
-
-    assert kept(None) == [True, True] and kept(0.15) == [True, True]
-    assert kept(0.5) == [False, False]
 
 
 def test_refitting_constants_recovers_the_law_from_a_perturbed_expression():
@@ -167,7 +154,7 @@ def test_searches_see_a_sample_and_constants_come_from_all_rows():
     law = np.stack([0.25 * x[..., 0] + 0.5 * x[..., 0] * x[..., 1] - 0.3 * x[..., 1] ** 2, x[..., 0] * x[..., 1]], -1)
     y = law + rng.normal(0, 0.05, law.shape)  # noise: the 50-row and the 300-row optima differ
     regressor = {"_target_": "test_backends.RecordingSINDy", "n_frequencies": 0}
-    settings = FitSettings(omegaconf.OmegaConf.create(regressor), search_rows=50)
+    settings = FitSettings(omegaconf.OmegaConf.create(regressor), BudgetConfig(search_rows=50))
     RecordingSINDy.rows = []
     result = fit_round([canonical_rows(x[m], y[m]) for m in range(2)], settings, seed=0, round_index=0)
     assert RecordingSINDy.rows and max(RecordingSINDy.rows) == 50
@@ -189,15 +176,42 @@ def test_the_progress_bar_counts_the_fits(capsys):
     assert "symbolic fit" not in capsys.readouterr().err
 
 
+def _recorded_max_time(max_time):
+    return max_time
+
+
 @pytest.mark.parametrize("backend", ["serial", "processes"])
-def test_a_small_round_time_limit_gives_each_fit_a_whole_second_not_zero(backend):
-    # 2 s for 8 fits is a quarter second each: floored to 0, every search stopped after one piece
-    # and counted as stopped by the limit, however fast it was.
-    settings = FitSettings(omegaconf.OmegaConf.create(SEARCH))
-    runner = make_backend(backend, 2)
+def test_a_round_time_limit_gives_each_fit_a_whole_second_not_zero(backend):
+    # 2 s for 8 fits is a quarter second each: floored to 0, every search would stop after one
+    # piece. A deadline already past leaves a sequential round nothing: still a second each.
+    runner = SerialBackend() if backend == "serial" else BACKENDS[backend](2)
+    specs = [(f"job {i}", lambda t: (t,)) for i in range(8)]
     try:
-        result = fit_round(_data(members=4), settings, seed=3, round_index=0, time_limit=2, backend=runner)
+        shares = run_jobs(specs, _recorded_max_time, runner, 2.0, time.perf_counter() - 1, "jobs", False)
     finally:
         runner.close()
-    slow = sum(seconds >= 1 for row in result.fit_seconds for seconds in row)
-    assert result.time_bound_fits <= slow < 8
+    assert shares == [1] * 8
+    assert run_jobs(specs, _recorded_max_time, SerialBackend(), None, None, "jobs", False) == [None] * 8
+
+
+class SlowSINDy(SINDyRegressor):
+    """The real SINDy adapter with a ``max_time`` that each fit spends in full (tests only)."""
+
+    def __init__(self, max_time=None, **kwargs):
+        super().__init__(**kwargs)
+        self.max_time = max_time
+
+    def fit(self, X, y, eval_set=None):
+        time.sleep(self.max_time or 0)
+        return super().fit(X, y, eval_set)
+
+
+def test_a_round_stopped_by_its_safety_net_says_so_loudly(tmp_path):
+    ens = SymbolicEnsemble(2, 2, "cpu", {"_target_": "test_backends.SlowSINDy"}, ensemble_size=1,
+                           budget={"fit_time_limit": 1.0})
+    x, y = _data(40, 1)[0]
+    with pytest.warns(RuntimeWarning, match=r"2 of 2 searches of symbolic fit 1 stopped at the 1 s safety net"):
+        ens.fit(x, y)
+    assert ens.time_bound_fits == 2
+    ens.save(tmp_path)
+    assert "2 searches stopped at the wall-time safety net" in (tmp_path / "equations.md").read_text()

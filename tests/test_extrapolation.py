@@ -1,7 +1,8 @@
 """Laws chosen on the rows beyond the fit (selection.holdout=shell), the errors inside and beyond
-that every round reports, and the epistemic variance beyond each member's data (noise.epistemic)."""
+that every round reports, and the support box of each member's data."""
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,12 +12,12 @@ from conftest import TINY_OPERON
 from mbrl_symbolic import ConfigError, SymbolicEnsemble
 from mbrl_symbolic.evaluation import DataSupport
 from mbrl_symbolic.expression import Expression
-from mbrl_symbolic.fitting import FitSettings, OutputFit, canonical_rows, fit_round, refit_constants
-from mbrl_symbolic.fitting.output import fit_mean, values
+from mbrl_symbolic.fitting import (FitSettings, OutputFit, canonical_rows, fit_output, fit_round, refit_constants,
+                                   shell_split, values)
 from mbrl_symbolic.fitting.pooling import pool_output
-from mbrl_symbolic.fitting.round import shell_split
-from mbrl_symbolic.parsing import parse
 from mbrl_symbolic.front import FrontEntry
+from mbrl_symbolic.parsing import parse
+from mbrl_symbolic.settings import SelectionConfig
 
 SINDY_LINEAR = {"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 1, "n_frequencies": 0}
 
@@ -54,8 +55,8 @@ def test_the_shell_chooses_the_law_that_holds_beyond_the_data_more_often_than_ou
         model = SymbolicEnsemble(2, 1, "cpu", SINDY_LINEAR, ensemble_size=7,
                                  variables={"target_is_delta": False, "learned_rewards": False},
                                  priors={"seed_equations": {"obs_0": ["obs_0 + 0.0094*obs_0**3"]}},
-                                 selection={"holdout": holdout, "pool": False, "rule": rule},
-                                 budget={"fit_time_limit": None})
+                                 selection={"holdout": holdout, "rule": rule}, budget={"fit_time_limit": None})
+        model.settings = replace(model.settings, pool=False)
         model.fit(x[index], y[index])
         laws[holdout, rule] = sum("**3" in str(model.equations(m)[0].rhs) for m in range(7))
         held_out = model.equation_report()["members"][0]["held_out"]["obs_0'"]
@@ -84,8 +85,8 @@ def test_every_round_reports_errors_inside_and_beyond_the_fitted_rows(tmp_path, 
 
 @pytest.mark.parametrize("fraction", [0.0, 1.0, -0.1])
 def test_a_shell_fraction_outside_zero_to_one_is_refused(fraction):
-    with pytest.raises(ConfigError, match=r"selection.shell_fraction must be a number in \(0, 1\)"):
-        SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection={"shell_fraction": fraction})
+    with pytest.raises(ConfigError, match=r"shell_fraction must be a number in \(0, 1\)"):
+        FitSettings(regressor=SINDY_LINEAR, shell_fraction=fraction)
 
 
 def test_the_epistemic_variance_is_zero_on_the_data_and_grows_beyond_it_per_input_scale():
@@ -100,34 +101,6 @@ def test_the_epistemic_variance_is_zero_on_the_data_and_grows_beyond_it_per_inpu
     np.testing.assert_allclose(v[4], v[2], rtol=1e-3)  # 1.22 standard deviations of either input
     routed = support.routed([0], x, torch.zeros(5, dtype=torch.long))
     assert torch.equal(routed, support.variance(0, x))
-
-
-def test_a_gaussian_ensemble_with_epistemic_variance_is_uncertain_beyond_its_data_only(tmp_path):
-    rng = np.random.default_rng(0)
-    x = torch.tensor(rng.uniform(-1, 1, (2, 200, 2)))
-    y = torch.stack([0.5 * x[..., 1] + 0.05 * torch.tensor(rng.standard_normal((2, 200))), torch.sin(x[..., 0])], -1)
-    models = {}
-    for epistemic in (0.0, 1.0):
-        model = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, ensemble_size=2, noise={"model": "constant",
-                                                                                  "epistemic": epistemic})
-        models[epistemic] = model.fit(x, y)
-    inside, beyond = torch.tensor([[0.0, 0.0]]), torch.tensor([[3.0, 0.0]])
-    for rows in (inside, beyond):
-        plain, wide = (models[e].forward(rows, use_propagation=False)[1] for e in (0.0, 1.0))
-        if rows is inside:
-            torch.testing.assert_close(wide, plain)
-        else:
-            assert (wide > plain + 1.0).all()  # e^1 times the noise, at least
-    models[1.0].save(tmp_path)
-    loaded = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, ensemble_size=2, noise={"model": "constant", "epistemic": 1.0})
-    loaded.load(tmp_path)
-    torch.testing.assert_close(loaded.forward(beyond, use_propagation=False)[1],
-                               models[1.0].forward(beyond, use_propagation=False)[1])
-
-
-def test_epistemic_variance_on_a_deterministic_ensemble_is_refused():
-    with pytest.raises(ConfigError, match="noise.epistemic adds to a noise model's variance"):
-        SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, noise={"epistemic": 1.0})
 
 
 def test_pooling_gives_every_member_the_law_one_member_found():
@@ -167,7 +140,7 @@ def test_paired_se_keeps_a_term_that_a_joint_limit_in_the_shell_hides(rule, chos
     search = OutputFit(law, [FrontEntry(drift, 5), FrontEntry(law, 9)], math.nan)  # a shared search
     fits = [OutputFit(drift, [], math.nan) for _ in range(2)]
     pool_output(fits, [(x[0], t[0])] * 2, [(x[1], t[1])] * 2, [(x[0], t[0])] * 2,
-                FitSettings(regressor=None, selection=rule), seed=0, searched=[search])
+                FitSettings(regressor=None, selection=SelectionConfig(rule=rule)), seed=0, searched=[search])
     assert rail[1].sum() >= 5
     assert all(fit.expression == {"drift": drift, "law": law}[chosen] for fit in fits)
 
@@ -179,7 +152,7 @@ def test_a_round_refits_every_chosen_law_on_all_the_members_rows_after_pooling()
     index = rng.integers(0, 300, (3, 300))
     data = [canonical_rows(x[i], y[i]) for i in index]
     seeds = ((parse("sin(1.4*x) + 0.2*u", ["x", "u"]),),)
-    result = fit_round(data, FitSettings(regressor=SINDY_LINEAR, holdout="shell", shell_inputs=1, pool=True,
+    result = fit_round(data, FitSettings(regressor=SINDY_LINEAR, observations=1,
                                          seeds=seeds), seed=0, round_index=0)
     for m, (x_m, y_m) in enumerate(data):
         law = result.members[m][0]
@@ -220,7 +193,7 @@ def test_candidates_are_judged_with_refitted_constants(refit, law):
     far = rng.uniform(1.8, 2.6, 100) * rng.choice([-1, 1], 100)
     reward = lambda v: np.cos(2 * np.pi * v) * np.exp(np.abs(v) / 3)  # noqa: E731
     settings = FitSettings(regressor={"_target_": "test_extrapolation.LawAndLocalFit"}, refit_candidates=refit)
-    fit = fit_mean(s[:, None], reward(s), settings, 0, held_out=(far[:, None], reward(far)))
+    fit = fit_output(s[:, None], reward(s), settings, 0, held_out=(far[:, None], reward(far)))
     assert (not any(node == ("exp",) for node in fit.expression.nodes)) == (not law)
     assert (fit.error < 1e-12) == law, fit.error
 
@@ -234,7 +207,7 @@ def test_rows_at_a_rail_do_not_pull_a_laws_constants_off_the_rows_it_describes()
     y = np.where(np.arange(400) < 380, x[:, 0] + 0.1 * x[:, 1], 1.0)[:, None]
     index = rng.integers(0, 400, (3, 400))
     data = [canonical_rows(x[i], y[i]) for i in index]
-    result = fit_round(data, FitSettings(regressor=SINDY_LINEAR, holdout="shell", shell_inputs=1, pool=True),
+    result = fit_round(data, FitSettings(regressor=SINDY_LINEAR, observations=1),
                        seed=0, round_index=0)
     free = x[:380], y[:380, 0]
     variance = float(np.var(free[1]))
@@ -252,7 +225,7 @@ def test_the_round_names_the_outputs_whose_laws_leave_a_rail_undescribed(caplog)
     y = np.stack([np.minimum(x[:, 0] + 0.3 * x[:, 1], 1.0), 0.5 * x[:, 1]], axis=1)
     data = [canonical_rows(x[i], y[i]) for i in rng.integers(0, 400, (3, 400))]
     with caplog.at_level("INFO"):
-        fit_round(data, FitSettings(regressor=SINDY_LINEAR, holdout="shell", pool=True), seed=0, round_index=0,
+        fit_round(data, FitSettings(regressor=SINDY_LINEAR), seed=0, round_index=0,
                   names=["x", "v"])
     assert "laws that leave rows they do not describe (a kink they lack, e.g. a joint limit or a contact; " \
            "selection.alternative_symbols=fmin,fmax searches for one): x in 3 of 3 members (" in caplog.text
@@ -268,7 +241,7 @@ def test_where_the_hinges_are_searched_the_log_does_not_suggest_them(caplog):
     data = [canonical_rows(x[i], y[i]) for i in rng.integers(0, 400, (2, 400))]
     hinges = dict(TINY_OPERON, allowed_symbols=TINY_OPERON["allowed_symbols"] + ",fmin,fmax", max_evaluations=500)
     with caplog.at_level("INFO"):
-        fit_round(data, FitSettings(regressor=hinges, holdout="shell", pool=True), seed=0, round_index=0, names=["x"])
+        fit_round(data, FitSettings(regressor=hinges), seed=0, round_index=0, names=["x"])
     assert "(a kink they lack, e.g. a joint limit or a contact; fmin,fmax are searched and found none that holds): " \
            "x in " in caplog.text
     assert "selection.alternative_symbols=fmin,fmax searches for one" not in caplog.text

@@ -40,7 +40,7 @@ FAST_TOY = ["algorithm.initial_exploration_steps=30", "overrides.num_steps=20", 
     ("dynamics_model.selection.rule=bogus", "Invalid value 'bogus', expected one of [one_se, paired_se, best, bic, mdl]"),
     ("dynamics_model=symbolicc", "Could not find 'dynamics_model/symbolicc'"),
     ("dynamics_model.budget.search_rows=1", "dynamics_model.budget.search_rows must be an integer >= 2 or null"),
-    ("dynamics_model.reuse.min_r2=1.5", "dynamics_model.reuse.min_r2 must be a number in [0, 1] or null, got 1.5"),
+    ("dynamics_model.reuse.tolerance=-1", "dynamics_model.reuse.tolerance must be a number >= 0 or null, got -1"),
 ])
 def test_bad_configuration_exits_with_one_clear_message(tmp_path, override, message):
     out = run_cli([*FAST_TOY, override], tmp_path)

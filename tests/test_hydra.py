@@ -13,7 +13,8 @@ import mbrl.util.common
 import mbrl.util.env
 
 from mbrl_symbolic import SymbolicEnsemble
-from mbrl_symbolic.config import register_resolvers
+from mbrl_symbolic.checks import ConfigError
+from mbrl_symbolic.config import register_resolvers, validate
 
 CONF = Path(__import__("mbrl_symbolic").__file__).parent / "conf"
 MBRL_CONF = Path(mbrl.__file__).parent / "examples" / "conf"
@@ -77,7 +78,7 @@ SELECTS = {
                                              "dynamics_model.regressor.generations": 10000,
                                              "dynamics_model.regressor.optimizer_iterations": 5,
                                              "dynamics_model.regressor.allowed_symbols":
-                                                 "add,sub,mul,div,sin,cos,pow,constant,variable"},
+                                                 "add,sub,mul,div,constant,variable,sin,exp,abs"},
 }
 
 
@@ -131,25 +132,34 @@ def test_per_environment_settings_come_from_symbolic_overrides_and_the_command_l
     assert mine.dynamics_model.regressor.allowed_symbols == "add,mul,constant,variable"
     # Operon's per-environment keys reach neither another regressor nor a preset that states its own.
     assert "allowed_symbols" not in plugin_cfg("overrides=pets_toy_1d", "dynamics_model=sindy").dynamics_model.regressor
+    # The paper's settings load their own per-environment files: on the toy, the paper's toy operators.
     paper = plugin_cfg("overrides=pets_toy_1d", "symbolic_regressor=operon_paper").dynamics_model.regressor
-    assert paper.allowed_symbols == "add,sub,mul,div,sin,cos,pow,constant,variable"
+    assert paper.allowed_symbols == "add,sub,mul,div,constant,variable,sin,exp,abs"
+    assert plugin_cfg("overrides=pets_cartpole", "symbolic_regressor=operon_paper"
+                      ).dynamics_model.regressor.allowed_symbols == "add,sub,mul,div,sin,cos,pow,constant,variable"
     # A user's own file for the model's keys, on their search path.
     (tmp_path / "symbolic_overrides").mkdir()
     (tmp_path / "symbolic_overrides" / "pets_cartpole.yaml").write_text(
-        "# @package dynamics_model\nmultistep:\n  horizon: 3\nselection:\n  rule: bic\nnoise:\n  model: constant\n")
+        "# @package dynamics_model\nreuse:\n  tolerance: 0.5\nselection:\n  rule: bic\nnoise:\n  model: constant\n")
+    # Every regressor option loads its own folder of per-environment files.
+    (tmp_path / "symbolic_overrides" / "sindy").mkdir()
+    (tmp_path / "symbolic_overrides" / "sindy" / "pets_cartpole.yaml").write_text(
+        "# @package dynamics_model.regressor\ndegree: 3\n")
     search = f"hydra.searchpath=[file://{tmp_path}]"
     cfg = plugin_cfg("overrides=pets_cartpole", search, "dynamics_model.selection.rule=best").dynamics_model
-    assert cfg.multistep.horizon == 3 and cfg.selection.rule == "best"
+    assert cfg.reuse.tolerance == 0.5 and cfg.selection.rule == "best"
+    assert plugin_cfg("overrides=pets_cartpole", search, "dynamics_model=sindy").dynamics_model.regressor.degree == 3
     # It comes after each option's own values: symbolic_gaussian's noise model too.
     assert plugin_cfg("overrides=pets_cartpole", search, "dynamics_model=symbolic_gaussian").dynamics_model.noise.model == "constant"
     assert plugin_cfg("overrides=pets_cartpole", "dynamics_model=symbolic_gaussian").dynamics_model.noise.model == "auto"
-    assert plugin_cfg("overrides=pets_toy_1d", search).dynamics_model.multistep.horizon == 1
+    assert plugin_cfg("overrides=pets_toy_1d", search).dynamics_model.reuse.tolerance == 1.0
 
 
 @pytest.mark.parametrize("override, problem", [
     ("dynamics_model.selection.rule=bogus", "Invalid value 'bogus', expected one of [one_se, paired_se, best, bic, mdl]"),
     ("dynamics_model.budget.search_rowz=3", "dynamics_model.budget.search_rowz"),
-    ("dynamics_model.backend.n_jobs=two", "Value 'two' of type 'str' could not be converted to Integer"),
+    ("dynamics_model.budget.max_searches=two", "Value 'two' of type 'str' could not be converted to Integer"),
+    ("dynamics_model.backend.n_jobs=2", "dynamics_model.backend.n_jobs"),
 ])
 def test_hydra_checks_names_types_and_choices_against_the_structured_config(override, problem):
     with pytest.raises(hydra.errors.ConfigCompositionException) as error:
@@ -157,13 +167,18 @@ def test_hydra_checks_names_types_and_choices_against_the_structured_config(over
     assert problem in str(error.value) + str(error.value.__cause__)
 
 
-def test_release_0_1_override_names_still_work_with_a_deprecation_message():
+def test_release_0_1_override_names_are_refused_naming_the_key_that_replaced_each():
     cfg = mbrl_main_cfg("dynamics_model=symbolic", "overrides=pets_toy_1d", "++overrides.symbolic_model_selection=best",
                         "++overrides.symbolic_population_size=77", "+overrides.obs_names=[p]")
-    with pytest.warns(DeprecationWarning, match="overrides.symbolic_model_selection is deprecated.*selection.rule"):
-        env, model, _ = build_pets_parts(cfg)
-    ens = model.model
-    assert ens.settings.selection == "best" and ens.regressor_cfg.population_size == 77 and ens.obs_names == ["p"]
+    env, *_ = mbrl.util.env.EnvHandler.make_env(cfg)
+    with pytest.raises(ConfigError) as error:
+        validate(cfg, env)
+    for old, new in (("symbolic_model_selection", "selection.rule"), ("symbolic_population_size", "regressor.population_size"),
+                     ("obs_names", "variables.obs_names")):
+        assert f"overrides.{old} was removed in mbrl-symbolic 1.0: set dynamics_model.{new}" in str(error.value)
+    # MBRL-lib's own models do not read them: their runs are not refused.
+    validate(mbrl_main_cfg("dynamics_model=mlp", "overrides=pets_toy_1d", "++overrides.symbolic_model_selection=best"),
+             env)
 
 
 def test_sindy_swaps_only_the_regressor():

@@ -8,8 +8,8 @@ from omegaconf import OmegaConf
 from conftest import TINY_OPERON
 from mbrl_symbolic import ConfigError, SymbolicEnsemble
 from mbrl_symbolic.expression import Expression
-from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round
-from mbrl_symbolic.fitting.output import undescribed_fraction
+from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round, undescribed_fraction
+from mbrl_symbolic.settings import BudgetConfig, NoiseConfig, ReuseConfig, SelectionConfig
 
 HINGES = {"fmin", "fmax"}
 SMOOTH = "add,sub,mul,aq,constant,variable,sin,cos"
@@ -22,7 +22,7 @@ def _round(law, caplog, alternate=True):
     data = [canonical_rows(x[i], y[i]) for i in rng.integers(0, 300, (3, 300))]
     settings = FitSettings(regressor=OmegaConf.create({**TINY_OPERON, "n_threads": 1, "generations": 60,
                                                        "max_evaluations": 20000}),
-                           holdout="shell", pool=True, operator_sets=(None, SMOOTH + ",fmin,fmax") if alternate else ())
+                           selection=SelectionConfig(alternative_symbols="fmin,fmax" if alternate else None))
     with caplog.at_level("INFO"):
         result = fit_round(data, settings, seed=0, round_index=0, names=["y"])
     return [any(n[0] in HINGES for n in row[0].nodes) for row in result.members], result
@@ -56,10 +56,10 @@ def test_which_laws_leave_rows_undescribed():
 def test_the_searches_of_an_output_take_the_operator_sets_in_turn():
     hinges = {"alternative_symbols": "fmin,fmax"}
     model = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection=hinges)
-    assert model.settings.operator_sets == (None, SMOOTH + ",fmin,fmax")
-    assert SymbolicEnsemble(2, 2, "cpu", TINY_OPERON).settings.operator_sets == ()  # the default
+    assert model.settings.operator_sets() == (None, SMOOTH + ",fmin,fmax")
+    assert SymbolicEnsemble(2, 2, "cpu", TINY_OPERON).settings.operator_sets() == ()  # the default
     with_hinges = {**TINY_OPERON, "allowed_symbols": SMOOTH + ",fmax,fmin"}
-    assert SymbolicEnsemble(2, 2, "cpu", with_hinges, selection=hinges).settings.operator_sets == ()  # nothing to add
+    assert SymbolicEnsemble(2, 2, "cpu", with_hinges, selection=hinges).settings.operator_sets() == ()  # nothing to add
 
 
 def test_unknown_alternative_symbols_are_refused_with_the_valid_ones():
@@ -72,19 +72,15 @@ def test_a_regressor_without_operator_sets_reports_that_they_are_not_applied(cap
     sindy = {"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 1, "n_frequencies": 0}
     with caplog.at_level("WARNING"):
         model = SymbolicEnsemble(2, 2, "cpu", sindy, selection={"alternative_symbols": "fmin,fmax"})
-    assert model.settings.operator_sets == ()
+    assert model.settings.operator_sets() == ()
     assert "selection.alternative_symbols=fmin,fmax is not applied: mbrl_symbolic.regressors.SINDyRegressor has " \
            "no allowed_symbols" in caplog.text
 
 
-def test_a_search_cap_of_one_search_per_output_still_searches_each_operator_set(caplog):
+def test_a_search_cap_of_one_search_per_output_still_searches_each_operator_set():
     # 7 members x 5 outputs under a cap of 5 would leave one search per output: the regressor's symbols.
     hinges = {"alternative_symbols": "fmin,fmax"}
-    with caplog.at_level("WARNING"):
-        model = SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 5},
-                                 selection=hinges)
-    assert model.settings.shared_searches == 2
-    assert "gives 1 search(es) per output, fewer than the 2 operator sets of selection.alternative_symbols=" \
-           "fmin,fmax: searching 2 per output (10 a round)" in caplog.text
+    model = SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 5}, selection=hinges)
+    assert model.settings.shared_searches(7, 5) == 2
     assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 5}
-                            ).settings.shared_searches == 1  # without the alternation the cap holds
+                            ).settings.shared_searches(7, 5) == 1  # without the alternation the cap holds

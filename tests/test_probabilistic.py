@@ -15,7 +15,7 @@ from mbrl_symbolic.checks import ConfigError
 from mbrl_symbolic.envs import ProcessNoise, Toy1DEnv
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting.noise_model import LOG_CHI2_BIAS, fit_noise, within_range
-from mbrl_symbolic.fitting.output import values
+from mbrl_symbolic.fitting import values
 
 SEARCH = dict(TINY_OPERON, objectives=["r2", "length"], max_evaluations=6000, chunks=2)
 

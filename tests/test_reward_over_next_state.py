@@ -12,9 +12,8 @@ import mbrl.models
 from conftest import TINY_OPERON, toy_transitions
 from mbrl_symbolic import SymbolicEnsemble
 from mbrl_symbolic.expression import Expression
-from mbrl_symbolic.fitting import canonical_rows, fit_round
-from mbrl_symbolic.fitting.output import FitSettings, values
-from mbrl_symbolic.fitting.round import compose_reward, next_state_rows
+from mbrl_symbolic.fitting import FitSettings, canonical_rows, compose_reward, fit_round, next_state_rows, values
+from mbrl_symbolic.settings import BudgetConfig, NoiseConfig, ReuseConfig, SelectionConfig
 from mbrl_symbolic.parsing import parse
 from test_symbolic_ensemble import make_buffer, train_round
 
@@ -42,8 +41,8 @@ def _toy_round(reward_over_next_state, previous=None, reuse_tolerance=None):
     y = np.stack([(next_obs - obs)[:, 0], reward], axis=1).astype(np.float64)
     index = np.random.default_rng(0).integers(0, len(x), (3, len(x)))
     data = [canonical_rows(x[i], y[i]) for i in index]
-    settings = FitSettings(regressor=TINY_OPERON, holdout="shell", shell_inputs=1, pool=True, delta=(True,),
-                           reward_over_next_state=reward_over_next_state, reuse_tolerance=reuse_tolerance)
+    settings = FitSettings(regressor=TINY_OPERON, observations=1, delta=(True,), learned_reward=True,
+                           reward_over_next_state=reward_over_next_state, reuse=ReuseConfig(tolerance=reuse_tolerance))
     return data, fit_round(data, settings, seed=0, round_index=0 if previous is None else 1, previous=previous)
 
 
@@ -103,12 +102,10 @@ def test_the_planner_scores_the_next_observation_each_member_predicts(tmp_path):
     np.testing.assert_allclose(fresh.model.predict(x, clip=False), predicted, rtol=1e-12)
 
 
-@pytest.mark.parametrize("variables", [{"reward_over_next_state": False}, {"obs_process_fn": "some.module.fn"}])
-def test_the_reward_is_searched_over_the_inputs_when_off_or_without_raw_observations(variables):
-    model = _model(**variables)
-    assert not model.model.settings.reward_over_next_state
-    if "obs_process_fn" in variables:
-        return  # the model's inputs are processed features: nothing says where the observation is
+def test_the_reward_is_searched_over_the_inputs_without_raw_observations():
+    model = _model(obs_process_fn="some.module.fn")
+    assert not model.model.settings.reward_over_next
+    assert _model().model.settings.reward_over_next
     train_round(model, make_buffer(60))
     assert model.model.last_round.reward_laws == []
     assert "reward_law" not in model.model.equation_report()["members"][0]

@@ -10,10 +10,11 @@ import torch
 
 from conftest import TINY_OPERON
 from mbrl_symbolic import ConfigError, SymbolicEnsemble, settings
-from mbrl_symbolic.backends import BACKENDS
-from mbrl_symbolic.evaluation import EVALUATORS
-from mbrl_symbolic.fitting.noise_model import NOISE_MODELS
-from mbrl_symbolic.front import SELECTION_RULES
+from mbrl_symbolic.backends import BACKENDS, make_backend
+from mbrl_symbolic.expression import Expression
+from mbrl_symbolic.fitting import FitSettings
+from mbrl_symbolic.fitting.noise_model import fit_noise
+from mbrl_symbolic.front import FrontEntry, select_from_front
 
 README = Path(__file__).parents[1] / "README.md"
 
@@ -28,10 +29,10 @@ def test_readme_configuration_table_is_generated_from_the_settings():
 def test_every_knob_is_documented_and_every_choice_is_served():
     for group, cls in settings.GROUPS.items():
         assert cls.__doc__ and all(f.metadata.get("doc") for f in settings.fields(cls)), group
+    # Each choice of the schema builds its backend, and each backend is a choice.
     assert set(BACKENDS) == {b.value for b in settings.FitBackendName}
-    assert set(EVALUATORS) == {e.value for e in settings.EvaluatorName}
-    assert SELECTION_RULES == tuple(r.value for r in settings.SelectionRule)
-    assert NOISE_MODELS == tuple(n.value for n in settings.NoiseModel)
+    for name in BACKENDS:
+        assert type(make_backend(name)) is BACKENDS[name]
 
 
 def _rows(n=120, seed=0):
@@ -74,12 +75,37 @@ def test_predict_refuses_what_it_cannot_read():
         ens.fit(np.zeros((3, 2)), np.zeros((4, 2)))
 
 
-def test_deprecated_aliases_apply_under_set_keys_and_bad_ones_name_what_the_user_typed():
-    with pytest.warns(DeprecationWarning, match="overrides.symbolic_pole_margin is deprecated"):
-        ens = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection={"rule": "best"},
-                               deprecated_overrides={"symbolic_model_selection": "bic", "symbolic_pole_margin": 0.2})
-    assert ens.groups.selection.rule is settings.SelectionRule.best and ens.groups.selection.pole_margin == 0.2
-    with pytest.warns(DeprecationWarning), pytest.raises(
-            ConfigError, match=r"overrides.symbolic_model_selection \(deprecated, now dynamics_model.selection.rule\): "
-                               r"Invalid value 'bogus'"):
-        SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, deprecated_overrides={"symbolic_model_selection": "bogus"})
+def test_release_0_1_names_are_refused_with_the_key_that_replaced_each():
+    with pytest.raises(ConfigError) as error:
+        settings.refuse_release_01_keys({"symbolic_model_selection": "bic", "symbolic_pole_margin": 0.2,
+                                         "symbolic_max_evaluations": 10, "env": "toy_1d"})
+    assert "overrides.symbolic_model_selection was removed in mbrl-symbolic 1.0: set dynamics_model.selection.rule" \
+        in str(error.value)
+    assert "set dynamics_model.regressor.max_evaluations" in str(error.value)
+    assert "overrides.symbolic_pole_margin was removed in mbrl-symbolic 1.0: the pole check" in str(error.value)
+    settings.refuse_release_01_keys({"env": "toy_1d", "trial_length": 10})  # MBRL-lib's own keys pass
+
+
+@pytest.mark.parametrize("rule", ["paired-se", "typo"])
+def test_an_unknown_selection_rule_is_refused_where_the_scripts_call_it_too(rule):
+    front = [FrontEntry(Expression.constant(0.0, 1), 1, 0.1, 0.01), FrontEntry(Expression.constant(1.0, 1), 1, 0.2, 0.01)]
+    with pytest.raises(ValueError, match=f"unknown selection rule '{rule}'"):
+        select_from_front(front, rule)
+    with pytest.raises(ValueError, match="unknown noise model 'typo'"):
+        fit_noise("typo", np.zeros((10, 1)), np.ones(10), None, None, 1e-12)
+
+
+def test_the_fit_settings_of_a_direct_caller_are_the_shipped_models():
+    direct = FitSettings(regressor=omegaconf.OmegaConf.create(TINY_OPERON))
+    model = SymbolicEnsemble(3, 2, "cpu", TINY_OPERON, variables={"learned_rewards": False}).settings
+    for group in ("budget", "selection", "reuse", "noise"):
+        assert getattr(direct, group) == getattr(model, group), group
+    fields = ("pool", "refit_candidates", "shell_fraction", "pole_margin", "reward_over_next_state", "threads")
+    assert all(getattr(direct, f) == getattr(model, f) for f in fields)
+
+
+def test_the_composed_node_has_at_most_25_keys_outside_the_regressor():
+    cfg = omegaconf.OmegaConf.structured(settings.SymbolicEnsembleConfig)
+    keys = [f"{g}.{k}" for g in settings.GROUPS for k in cfg[g]]
+    keys += [k for k in cfg if k not in settings.GROUPS and k not in ("regressor", "_target_", "_recursive_")]
+    assert len(keys) <= 25, keys

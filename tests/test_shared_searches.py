@@ -9,8 +9,8 @@ from omegaconf import OmegaConf
 from conftest import TINY_OPERON
 from mbrl_symbolic import ConfigError, SymbolicEnsemble
 from mbrl_symbolic.backends import SerialBackend
-from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round
-from mbrl_symbolic.fitting.output import mse
+from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round, mse
+from mbrl_symbolic.settings import BudgetConfig, NoiseConfig, ReuseConfig, SelectionConfig
 
 
 class RecordingBackend(SerialBackend):
@@ -34,13 +34,12 @@ def _data(members=3, n=200, seed=0):
 
 
 def _settings(**kwargs):
-    return FitSettings(regressor=OmegaConf.create({**TINY_OPERON, "n_threads": 1}), holdout="shell",
-                       shell_inputs=2, pool=True, **kwargs)
+    return FitSettings(regressor=OmegaConf.create({**TINY_OPERON, "n_threads": 1}), observations=2, **kwargs)
 
 
 def test_shared_searches_run_per_output_not_per_member_and_each_member_refits_its_own_constants():
     data, backend = _data(), RecordingBackend()
-    result = fit_round(data, _settings(shared_searches=2), seed=0, round_index=0, backend=backend,
+    result = fit_round(data, _settings(budget=BudgetConfig(max_searches=4)), seed=0, round_index=0, backend=backend,
                        names=["a", "b"])
     assert sorted(backend.names) == ["shared search 0 a", "shared search 0 b", "shared search 1 a",
                                      "shared search 1 b"]
@@ -59,7 +58,7 @@ def test_shared_searches_run_per_output_not_per_member_and_each_member_refits_it
 
 
 def test_an_output_whose_laws_all_still_hold_gets_no_shared_search():
-    settings = _settings(shared_searches=1, reuse_tolerance=1.0)
+    settings = _settings(budget=BudgetConfig(max_searches=2))
     first = fit_round(_data(), settings, seed=0, round_index=0, names=["a", "b"])
     backend = RecordingBackend()
     second = fit_round(_data(seed=1), settings, seed=0, round_index=1, backend=backend, names=["a", "b"],
@@ -72,14 +71,15 @@ def test_an_output_whose_laws_all_still_hold_gets_no_shared_search():
 def test_too_few_rows_for_a_shell_fall_back_to_the_members_own_searches(caplog):
     data, backend = _data(n=8), RecordingBackend()
     with caplog.at_level("INFO"):
-        fit_round(data, _settings(shared_searches=1, shell_fraction=0.2), seed=0, round_index=0, backend=backend)
+        fit_round(data, _settings(budget=BudgetConfig(max_searches=2), shell_fraction=0.2), seed=0, round_index=0,
+                  backend=backend)
     assert "each member searches its own rows instead of 1 shared searches per output" in caplog.text
     assert len(backend.names) == 6
 
 
 def test_noise_models_are_fitted_on_the_residuals_of_the_final_laws():
     data = _data()
-    settings = _settings(shared_searches=1, noise_model="constant")
+    settings = _settings(budget=BudgetConfig(max_searches=2), noise=NoiseConfig(model="constant"))
     result = fit_round(data, settings, seed=0, round_index=0)
     union = np.unique(np.concatenate([np.concatenate(d, axis=1) for d in data]), axis=0)
     for m in range(3):
@@ -93,21 +93,17 @@ def test_noise_models_are_fitted_on_the_residuals_of_the_final_laws():
 def test_the_search_cap_gives_each_output_its_share_of_shared_searches(caplog):
     with caplog.at_level("INFO"):
         model = SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 18})
-    assert model.settings.shared_searches == 3
-    assert "shared searches per output: 3 (instead of one per member: 7 members x 5 outputs)" in caplog.text
+    assert model.settings.shared_searches(7, 5) == 3
     assert SymbolicEnsemble(4, 2, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 18}
-                            ).settings.shared_searches is None  # 14 searches: the members search their own rows
+                            ).settings.shared_searches(7, 2) is None  # 14 searches: the members search their own rows
     assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 2}
-                            ).settings.shared_searches == 1
-    assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, budget={"max_searches": None}).settings.shared_searches is None
+                            ).settings.shared_searches(7, 5) == 1
+    assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, budget={"max_searches": None}).settings.shared_searches(7, 5) is None
 
 
-@pytest.mark.parametrize("selection", [{"holdout": "out_of_bag"}, {"pool": False}])
-def test_a_search_cap_that_the_selection_cannot_apply_is_reported_not_dropped(selection, caplog):
-    with caplog.at_level("WARNING"):
-        model = SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, budget={"max_searches": 18}, selection=selection)
-    assert model.settings.shared_searches is None
-    assert "budget.max_searches=18 is not applied: 7 members x 5 outputs search their own rows" in caplog.text
+def test_without_the_held_out_shell_the_members_search_their_own_rows():
+    model = SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, budget={"max_searches": 18}, selection={"holdout": "out_of_bag"})
+    assert model.settings.shared_searches(7, 5) is None
 
 
 def test_zero_searches_are_refused():

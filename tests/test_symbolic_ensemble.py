@@ -1,4 +1,5 @@
 """SymbolicEnsemble inside MBRL-lib's own wrapper and trainer: the contract stock PETS relies on."""
+from dataclasses import replace
 import copy
 import json
 
@@ -34,11 +35,12 @@ COUNTING = {"_target_": "test_symbolic_ensemble.CountingSINDy", "degree": 2, "n_
 SINDY = {"_target_": "mbrl_symbolic.regressors.SINDyRegressor", "degree": 2, "n_frequencies": 1}
 
 
-def make_model(regressor=None, ensemble_size=4, propagation="random_model", seed=0, num_elites=2, selection=None):
+def make_model(regressor=None, ensemble_size=4, propagation="random_model", seed=0, num_elites=2, pool=True):
     ensemble = SymbolicEnsemble(
         in_size=2, out_size=2, device="cpu", regressor=regressor or TINY_OPERON,
         ensemble_size=ensemble_size, propagation_method=propagation, seed=seed,
-        variables={"obs_names": ["s"], "act_names": ["a"]}, reuse={"tolerance": None}, selection=selection)
+        variables={"obs_names": ["s"], "act_names": ["a"]}, reuse={"tolerance": None})
+    ensemble.settings = replace(ensemble.settings, pool=pool)
     return mbrl.models.OneDTransitionRewardModel(
         ensemble, target_is_delta=True, normalize=False, learned_rewards=True, num_elites=num_elites)
 
@@ -116,7 +118,7 @@ def _previous_round(model, quality):
 @pytest.mark.parametrize("previous", [None, [3e-3, 1e-3, 2e-3, 0.0]])
 def test_elites_are_the_best_current_members_whatever_the_previous_round_scored(previous):
     # Each member its own noise: pooling would let the noisier members take the cleaner ones' laws.
-    model = make_model(SINDY, ensemble_size=len(NOISE), num_elites=2, selection={"pool": False})
+    model = make_model(SINDY, ensemble_size=len(NOISE), num_elites=2, pool=False)
     if previous is not None:  # better than this round's fits, and ranked the other way round
         _previous_round(model, previous)
     train, val = _batches(60, seed=0)
@@ -276,12 +278,6 @@ def test_processed_observations_are_named_as_what_they_are():
     assert [str(e) for e in ens.equations()] == ["Eq(x', u_2 + x)", "Eq(v', u_3 + v)"]
 
 
-def test_normalised_inputs_are_refused():
-    with pytest.raises(ConfigError, match="algorithm.normalize=true"):
-        SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=TINY_OPERON,
-                         variables={"normalized_inputs": True})
-
-
 def test_equations_are_next_state_equations_in_raw_variables(trained):
     eqs = trained.model.equations()
     assert [str(e.lhs) for e in eqs] == ["s'", "reward"]
@@ -405,8 +401,7 @@ def test_non_finite_predictions_are_guarded_and_counted(trained):
     ({"out_size": 5}, "do not describe"),
     ({"variables": {"obs_names": ["s", "t"]}}, "obs_names must list 1"),
     ({"variables": {"obs_names": ["s"], "act_names": ["s"]}}, "must not share a name"),
-    ({"evaluator": {"output_clip_margin": 0}}, r"evaluator.output_clip_margin must be a number > 0"),
-    ({"evaluator": {"threads": 0}}, r"evaluator.threads must be an integer >= 1"),
+    ({"evaluator": {"threads": 0}}, r"unexpected keyword argument 'evaluator'"),
     ({"budget": {"fit_time_limit": -1}}, r"budget.fit_time_limit must be a number > 0 or null"),
     ({"selection": {"rule": "bogus"}}, r"selection.*bogus.*one_se, paired_se, best, bic, mdl"),
     ({"budget": {"search_rowz": 3}}, r"budget.*search_rowz"),

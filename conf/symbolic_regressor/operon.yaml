@@ -19,7 +19,9 @@ chunks: 8
 patience: 1
 retry_r2: 0.999
 retry_factor: 4
-max_time: 60
+# A safety net only (whole seconds per search); budget.fit_time_limit bounds a round.
+max_time: null
 optimizer_iterations: 5
 max_length: 40
-n_threads: 2
+# null: every core for a serial round, one thread per fit where fits run side by side.
+n_threads: null

@@ -2,7 +2,12 @@
 # The paper's Operon settings (its appendix A.1 and B.2), for reproducing it on a bigger machine:
 # population 5000, 10000 generations (no evaluation cap), 5 local-search iterations, one objective,
 # the paper's CartPole symbols and its 10 threads. Expect hours per training round on 2 cores;
-# dynamics_model.budget.fit_time_limit (900 s by default) still bounds a round.
+# dynamics_model.budget.fit_time_limit still bounds a round, and warns when it does.
+# Per environment: conf/symbolic_overrides/operon_paper/<overrides>.yaml, loaded when it exists.
+defaults:
+  - _self_
+  - optional /symbolic_overrides/operon_paper: ${overrides}
+
 _target_: mbrl_symbolic.regressors.OperonRegressor
 allowed_symbols: add,sub,mul,div,sin,cos,pow,constant,variable
 objectives: [r2]

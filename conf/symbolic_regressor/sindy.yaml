@@ -1,5 +1,10 @@
 # @package dynamics_model.regressor
 # pysindy's STLSQ over polynomial (degree 2) and Fourier (1 frequency) features.
+# Per environment: conf/symbolic_overrides/sindy/<overrides>.yaml, loaded when it exists.
+defaults:
+  - _self_
+  - optional /symbolic_overrides/sindy: ${overrides}
+
 _target_: mbrl_symbolic.regressors.SINDyRegressor
 degree: 2
 n_frequencies: 1

@@ -65,9 +65,9 @@ def failure(name: str, error: BaseException) -> FitError:
     return FitError(f"{name} failed: {type(error).__name__}: {error}")
 
 
-def make_backend(name: str, n_jobs: int = 1, address: Any = None) -> Backend:
-    """The backend ``name`` (a key of :data:`mbrl_symbolic.backends.BACKENDS`) with ``n_jobs``
-    workers, on the cluster at ``address`` where it takes one."""
+def make_backend(name: str) -> Backend:
+    """The backend ``name`` (a key of :data:`mbrl_symbolic.backends.BACKENDS`), with one worker
+    per core where it runs fits side by side."""
     from . import BACKENDS
 
-    return BACKENDS[name](n_jobs=n_jobs, address=address)
+    return BACKENDS[name]()

@@ -1,9 +1,11 @@
 """Fits in a pool of worker processes on this machine (loky, through joblib): pyoperon holds the
 GIL for much of a search, so threads would not run fits side by side."""
 from concurrent.futures import FIRST_COMPLETED, wait
-from typing import Any, Iterator, Sequence, Tuple
+from typing import Any, Iterator, Optional, Sequence, Tuple
 
 from joblib.externals.loky import get_reusable_executor
+
+from mbrl_symbolic.settings import cpu_count
 
 from .base import Backend, FitError, FitJob, failure
 
@@ -13,12 +15,11 @@ class ProcessesBackend(Backend):
     which also replaces a worker that died).
 
     Args:
-        n_jobs (int): worker processes.
-        address: ignored.
+        n_jobs (int, optional): worker processes; None: one per core.
     """
 
-    def __init__(self, n_jobs: int = 2, address: Any = None):
-        self.n_jobs = int(n_jobs)
+    def __init__(self, n_jobs: Optional[int] = None):
+        self.n_jobs = int(n_jobs or cpu_count())
 
     def run(self, jobs: Sequence[FitJob]) -> Iterator[Tuple[int, Any]]:
         executor = get_reusable_executor(max_workers=self.n_jobs, timeout=300)

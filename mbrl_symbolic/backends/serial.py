@@ -5,16 +5,9 @@ from .base import Backend, FitJob, failure
 
 
 class SerialBackend(Backend):
-    """Runs each job in turn, here.
-
-    Args:
-        n_jobs, address: ignored (accepted for a common constructor).
-    """
+    """Runs each job in turn, here."""
 
     sequential = True
-
-    def __init__(self, n_jobs: int = 1, address: Any = None):
-        self.n_jobs = 1
 
     def run(self, jobs: Sequence[FitJob]) -> Iterator[Tuple[int, Any]]:
         for index, job in enumerate(jobs):

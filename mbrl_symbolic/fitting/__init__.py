@@ -1,8 +1,15 @@
-"""Training rounds: one output's search (:mod:`.output`), a whole round (:mod:`.round`) and the
-multi-step fine-tuning of constants (:mod:`.multistep`)."""
-from .output import (FitSettings, OutputFit, compact, fit_output, has_pole, refit_constants, reuse,
-                     without_negligible_constants)
-from .round import RoundResult, canonical_rows, fit_round, out_of_bag
+"""Training rounds: the fit's settings (:mod:`.settings`), the rows a round fits and holds out
+(:mod:`.rows`), one output's fit (:mod:`.output`), its candidates (:mod:`.candidates`) and
+constants (:mod:`.constants`), pooling across members (:mod:`.pooling`), noise models
+(:mod:`.noise_model`) and a whole round (:mod:`.round`)."""
+from .candidates import compact, has_pole, mse, values
+from .constants import huber_scale, refit_constants, undescribed_fraction, without_negligible_constants
+from .output import OutputFit, fit_output, reuse
+from .result import RoundResult
+from .round import fit_round
+from .rows import canonical_rows, compose_reward, next_state_rows, out_of_bag, shell_split
+from .settings import FitSettings, model_fit_settings
 
-__all__ = ["FitSettings", "OutputFit", "RoundResult", "canonical_rows", "compact", "fit_output", "fit_round", "has_pole", "out_of_bag",
-           "refit_constants", "reuse", "without_negligible_constants"]
+__all__ = ["FitSettings", "OutputFit", "RoundResult", "canonical_rows", "compact", "compose_reward", "fit_output",
+           "fit_round", "has_pole", "huber_scale", "model_fit_settings", "mse", "next_state_rows", "out_of_bag",
+           "refit_constants", "reuse", "shell_split", "undescribed_fraction", "values", "without_negligible_constants"]

@@ -35,8 +35,8 @@ def within_range(logvar: Expression, x: np.ndarray, values: Values) -> Expressio
     A searched log-variance is a law of the residuals inside the data; beyond them it is a guess
     (a square or an exponential of an input grows without bound), and PETS would sample rewards and
     states from that guess. As MBRL-lib's Gaussian MLP bounds its log-variance by a learned
-    minimum and maximum, the noise here stays within what the rows showed; growth beyond the data
-    is ``noise.epistemic``'s, stated and separate. A constant law, or one with no finite value on
+    minimum and maximum, the noise here stays within what the rows showed; the noise beyond the data
+    is what the data showed. A constant law, or one with no finite value on
     ``x``, is returned as it is.
     """
     fitted = values(logvar, x)
@@ -58,6 +58,8 @@ def fit_noise(kind: str, x: np.ndarray, residuals: np.ndarray, search: Search, v
         floor: the smallest variance (e.g. the target's round-off), so that an exact law's zero
             residuals give a finite log-variance.
     """
+    if kind not in NOISE_MODELS:
+        raise ValueError(f"unknown noise model {kind!r}; use one of {', '.join(NOISE_MODELS)}")
     n_inputs = x.shape[1]
     squared = np.minimum(residuals**2, 1e300) + floor
     constant = Expression.constant(math.log(float(np.mean(squared))), n_inputs)

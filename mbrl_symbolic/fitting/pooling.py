@@ -5,7 +5,7 @@ The members' searches differ in seed and bootstrap rows, and a hard law is often
 of them only (the toy MDP's reward: the best elite has it, most members a local fit). Pooling lets
 every member choose it; each member's expression is still chosen on its own held-out rows and its
 constants refitted on its own rows, so the ensemble keeps its bootstrap spread in the constants.
-With shared searches (``FitSettings.shared_searches``) the members have no candidates of their own
+With shared searches (``budget.max_searches``) the members have no candidates of their own
 and choose among the shared searches' ones in the same way.
 """
 import math
@@ -14,9 +14,12 @@ from typing import List, Optional, Sequence
 import numpy as np
 
 from mbrl_symbolic.expression import Expression
-from mbrl_symbolic.front import FrontEntry, select_from_front
+from mbrl_symbolic.front import FrontEntry
 
-from .output import FitSettings, OutputFit, Rows, has_pole, mse, squared_errors
+from .candidates import choose, mse, pole_box, squared_errors
+from .output import OutputFit
+from .rows import Rows
+from .settings import FitSettings
 
 
 def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequence[Rows],
@@ -31,7 +34,7 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
         own: per member, all its rows ``(x (N, D), t (N,))``, for the pole check's box.
         held_out: per member, the rows it chooses on (its shell, or its out-of-bag rows).
         inside: per member, its out-of-bag rows inside the shell (None: ``held_out`` are those).
-        settings: the round's settings (``selection``, ``pole_margin``).
+        settings: the round's settings (``selection.rule``, ``pole_margin``).
         seed: seeds the pole check.
         searched: fits of searches no member owns (shared searches), whose candidates join the
             pool; a member with an empty front takes its choice among them and shows them all,
@@ -58,15 +61,8 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
                                  errors)
         entries, errors = scored[id(x_val)]
         shown = sorted(entries, key=lambda c: (c.size, c.error))
-        order = list(range(len(entries)))
-        if settings.pole_margin is not None:
-            rows = np.concatenate([own[m][0], x_val])
-            low, high = rows.min(axis=0), rows.max(axis=0)
-            box = (low - settings.pole_margin * (high - low), high + settings.pole_margin * (high - low))
-            order = [i for i in order if not has_pole(entries[i].expression, box, seed)] or order
-        order.sort(key=lambda i: (entries[i].size, entries[i].error))
-        candidates = [entries[i] for i in order]
-        chosen = candidates[select_from_front(candidates, settings.selection, errors[order])]
+        box = pole_box(np.concatenate([own[m][0], x_val]), settings.pole_margin)
+        chosen = choose(entries, settings.rule, box, seed, errors=errors)
         if fit.front and _key(chosen.expression) in {_key(e.expression) for e in fit.front}:
             continue  # its own candidate: the member's own choice on the same rows stands
         changed.append(m)

@@ -94,4 +94,5 @@ class ModelFiles:
         last = self.last_round
         held_out = () if last is None else (last.inside, last.beyond)
         return report(self.expressions(), self.elite_models, self.variables, self.fit_rounds, digits,
-                      self.fronts, self.noise_expressions(), held_out, () if last is None else last.reward_laws)
+                      self.fronts, self.noise_expressions(), held_out, () if last is None else last.reward_laws,
+                      self.time_bound_fits)

@@ -12,17 +12,23 @@ from mbrl.models import Ensemble
 
 from mbrl_symbolic.backends import Backend, make_backend
 from mbrl_symbolic.checks import ConfigError, check_choice, check_number
-from mbrl_symbolic.evaluation import (EVALUATORS, CompiledEvaluator, DataSupport, Evaluator, LogVariance,
-                                      OutputGuard, members_with_constants)
+from mbrl_symbolic.evaluation import CompiledEvaluator, Evaluator, LogVariance, OutputGuard, members_with_constants
 from mbrl_symbolic.expression import Expression
-from mbrl_symbolic.fitting import RoundResult, canonical_rows, fit_round
-from mbrl_symbolic.regressors import RegressorCfg
+from mbrl_symbolic.fitting import RoundResult, canonical_rows, fit_round, model_fit_settings
+from mbrl_symbolic.regressors import RegressorCfg, checked_regressor
+from mbrl_symbolic.settings import GROUPS, build_groups, cpu_count
 from mbrl_symbolic.variables import model_variables
 
 from . import propagation
 from .files import ModelFiles
 from .scoring import Scoring
-from .settings import GroupValue, build_groups, checked_regressor, deprecated_keys, fit_settings
+
+# A group as a dataclass of mbrl_symbolic.settings, a mapping, a DictConfig (Hydra's node) or None.
+GroupValue = Any
+# How far beyond the training targets' range a prediction may go, in multiples of its width, before
+# the guard clips it: far enough for any law that holds, close enough that no runaway value reaches
+# the planner.
+OUTPUT_CLIP_MARGIN = 10.0
 
 log = logging.getLogger(__name__)
 
@@ -52,50 +58,43 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
         ensemble_size (int): members. Defaults to 7.
         propagation_method (str, optional): MBRL-lib's propagation method. Defaults to ``random_model``.
         seed (int): fit (member, output) of round r is seeded from (seed, member, output, r).
-        variables, budget, selection, reuse, backend, priors, multistep, noise, evaluator: the
-            groups of :mod:`mbrl_symbolic.settings`, each a dataclass, a mapping or None (defaults).
-        deprecated_overrides (mapping, optional): the run's ``overrides``, read only for the
-            ``overrides.symbolic_*`` names of release 0.1 (each warns, naming its new key).
+        variables, budget, selection, reuse, backend, priors, noise: the groups of
+            :mod:`mbrl_symbolic.settings`, each a dataclass, a mapping or None (defaults).
     """
 
     def __init__(self, in_size: int, out_size: int, device: Union[str, torch.device], regressor: RegressorCfg,
                  ensemble_size: int = 7, propagation_method: Optional[str] = "random_model", seed: int = 0,
                  variables: GroupValue = None, budget: GroupValue = None, selection: GroupValue = None,
                  reuse: GroupValue = None, backend: GroupValue = None, priors: GroupValue = None,
-                 multistep: GroupValue = None, noise: GroupValue = None, evaluator: GroupValue = None,
-                 deprecated_overrides: GroupValue = None):
+                 noise: GroupValue = None):
         for key, value in (("ensemble_size", ensemble_size), ("in_size", in_size), ("out_size", out_size)):
             check_number(f"dynamics_model.{key}", value, low=1, integer=True)
         check_choice("dynamics_model.propagation_method", propagation_method, propagation.METHODS)
-        legacy = deprecated_keys(deprecated_overrides)
-        g = build_groups(dict(variables=variables, budget=budget, selection=selection, reuse=reuse, backend=backend,
-                              priors=priors, multistep=multistep, noise=noise, evaluator=evaluator), legacy)
+        given = dict(variables=variables, budget=budget, selection=selection, reuse=reuse, backend=backend,
+                     priors=priors, noise=noise)
+        assert set(given) == set(GROUPS)
+        g = build_groups(given)
         v = g.variables
         obs_size = out_size - int(v.learned_rewards)
         if obs_size < 1 or (v.obs_process_fn is None and obs_size >= in_size):
             raise ConfigError(
                 f"in_size={in_size} and out_size={out_size} (learned_rewards={v.learned_rewards}) do not describe "
                 "[obs, act] -> [obs, reward?]; leave in_size/out_size unset so MBRL-lib fills them from the env.")
-        if g.noise.epistemic and g.noise.model is None:
-            raise ConfigError("dynamics_model.noise.epistemic adds to a noise model's variance, and this ensemble is "
-                              "deterministic (noise.model=null): use dynamics_model=symbolic_gaussian or set "
-                              "noise.epistemic=0.")
         super().__init__(ensemble_size, device, propagation_method, deterministic=g.noise.model is None)
         self.in_size, self.out_size, self.obs_size = in_size, out_size, obs_size
-        self.regressor_cfg, self.fit_time_limit = checked_regressor(regressor, legacy, g.budget.fit_time_limit)
+        self.regressor_cfg, self.fit_time_limit = checked_regressor(regressor, g.budget.fit_time_limit)
         self.variables = model_variables(in_size, obs_size, v.obs_names, v.act_names, v.obs_process_fn,
                                          v.target_is_delta, v.no_delta_list, v.learned_rewards, v.env)
         self.obs_names, self.act_names = self.variables.observations, self.variables.actions
         self.groups = g
-        self.settings = fit_settings(self.regressor_cfg, self.variables, in_size, g, ensemble_size, out_size)
-        self.evaluator_cls = EVALUATORS[g.evaluator.name.value]
-        if self.evaluator_cls is CompiledEvaluator:
-            self.evaluator_cls = functools.partial(CompiledEvaluator, threads=g.evaluator.threads)
+        self.settings = model_fit_settings(self.regressor_cfg, g, self.variables, in_size)
+        # The planner's batches use every core: the searches are idle while PETS plans.
+        self.evaluator_cls = functools.partial(CompiledEvaluator, threads=cpu_count())
         self._backend: Optional[Backend] = None
         self.seed = int(seed)
 
         self.constants = nn.Parameter(torch.zeros(0, dtype=torch.float64, device=self.device))
-        self.guard = OutputGuard(out_size, g.evaluator.output_clip_margin)
+        self.guard = OutputGuard(out_size, OUTPUT_CLIP_MARGIN)
         self.to(self.device)
         self.elite_models: List[int] = list(range(ensemble_size))
         self.fit_rounds = self.dropped_rows = self.time_bound_fits = 0
@@ -154,8 +153,7 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
         x, y = self._members_rows(torch.as_tensor(x), torch.as_tensor(y))
         data = [canonical_rows(x[m], y[m]) for m in range(self.num_members)]
         if self._backend is None:
-            b = self.groups.backend
-            self._backend = make_backend(b.name.value, b.n_jobs, b.ray_address)
+            self._backend = make_backend(self.groups.backend.name.value)
         previous = None
         if self.errors:  # a reward over the next observation is reused as its law over it
             laws = self.last_round.reward_laws if self.last_round is not None else []
@@ -166,7 +164,7 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
                            time_limit=self.fit_time_limit, previous=previous, backend=self._backend, names=names)
         self._set_expressions(result.members)
         if self._noise is not None:
-            self._noise = LogVariance(result.logvars, self.device, self._support(data))
+            self._noise = LogVariance(result.logvars, self.device)
         self.fronts, self.errors, self.last_round = result.fronts, result.errors, result
         self.guard.set_band(result.target_low, result.target_high, result.target_mean)
         self.fit_rounds += 1
@@ -178,14 +176,6 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
         self.guard.nonfinite_outputs.zero_()
         self._fingerprint, self._pending = _fingerprint(data), []
         return self
-
-    def _support(self, data: Sequence[Tuple[np.ndarray, np.ndarray]]) -> Optional[DataSupport]:
-        if not self.groups.noise.epistemic:
-            return None
-        finite = [np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1) for x, y in data]
-        return DataSupport.of([x[f] for (x, _), f in zip(data, finite)],
-                              np.concatenate([y[f] for (_, y), f in zip(data, finite)]), self.groups.noise.epistemic,
-                              self.device)
 
     def predict(self, x: Array, clip: bool = True) -> np.ndarray:
         """Every member's outputs on raw inputs ``x`` (N, in_size): (E, N, out_size) float64 means;

@@ -1,5 +1,5 @@
 """Symbolic regressors: the protocol (:mod:`.base`) and one adapter per library."""
-from .base import Regressor, RegressorCfg, build, check_regressor, fitted_expression
+from .base import Regressor, RegressorCfg, build, check_regressor, checked_regressor, fitted_expression, symbol_list
 from .operon import OperonRegressor
 from .sindy import SINDyRegressor
 

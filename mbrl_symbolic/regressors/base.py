@@ -14,7 +14,9 @@ lets ``dynamics_model.budget.fit_time_limit`` bound a training round.
 
 Adapters for libraries without ``expression_`` live next to this file, one per library.
 """
-from typing import Any, Dict, Optional, Protocol, Tuple, Union
+from typing import Any, Dict, List, Optional, Protocol, Tuple, Union
+
+import logging
 
 import hydra
 import numpy as np
@@ -22,6 +24,8 @@ import omegaconf
 
 from mbrl_symbolic.checks import ConfigError
 from mbrl_symbolic.expression import Expression
+
+log = logging.getLogger(__name__)
 
 RegressorCfg = Union[Dict[str, Any], omegaconf.DictConfig]
 
@@ -33,6 +37,11 @@ class Regressor(Protocol):
             ) -> "Regressor": ...
 
     def predict(self, X: np.ndarray) -> np.ndarray: ...
+
+
+def symbol_list(symbols: Any) -> List[str]:
+    """The operator symbols of a comma-separated ``allowed_symbols`` string (None: none), in order."""
+    return [s.strip() for s in str(symbols or "").split(",") if s.strip()]
 
 
 def as_config(cfg: RegressorCfg) -> omegaconf.DictConfig:
@@ -69,6 +78,17 @@ def check_regressor(cfg: RegressorCfg) -> Tuple[omegaconf.DictConfig, bool]:
     if callable(check):
         check()
     return cfg, hasattr(estimator, "max_time")
+
+
+def checked_regressor(regressor: RegressorCfg, time_limit: Optional[float]) -> Tuple[omegaconf.DictConfig, Optional[float]]:
+    """The regressor node, checked by building it once, and the round time limit that applies to
+    it (None for a regressor without a ``max_time`` parameter, which its own iteration limits bound)."""
+    cfg, time_boundable = check_regressor(regressor)
+    if time_limit is not None and not time_boundable:
+        log.info("dynamics_model.budget.fit_time_limit=%g is not applied: %s has no max_time parameter",
+                 time_limit, cfg._target_)
+        time_limit = None
+    return cfg, time_limit
 
 
 def fitted_expression(estimator: Regressor) -> Expression:

@@ -12,6 +12,8 @@ from mbrl_symbolic.checks import ConfigError, check_number
 from mbrl_symbolic.expression import ARITY, Expression, ExpressionError, Node
 from mbrl_symbolic.front import FrontEntry, select_from_front
 
+from .base import symbol_list
+
 # Operon's symbol names for `allowed_symbols`: its operators that have a torch translation.
 SYMBOLS = frozenset(set(ARITY) - {"var", "const", "neg"} | {"constant", "variable"})
 # pyoperon 0.6.2 names its min and max node types the other way round: NodeType.Fmin evaluates
@@ -76,7 +78,7 @@ class OperonRegressor:
 
     def check_params(self) -> None:
         """Raises :class:`ConfigError` for unknown symbols or keys and for budgets that cannot work."""
-        symbols = [s.strip() for s in str(self.operon.get("allowed_symbols", "")).split(",") if s.strip()]
+        symbols = symbol_list(self.operon.get("allowed_symbols"))
         unknown = [s for s in symbols if s not in SYMBOLS]
         if unknown:
             raise ConfigError(

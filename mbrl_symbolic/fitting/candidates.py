@@ -1,0 +1,106 @@
+"""Candidates of a search as the fit judges them: their values and errors on rows, their compact
+canonical form, the pole check, and the one choice among them that searches and pooling share."""
+import math
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+import torch
+
+from mbrl_symbolic.algebra import simplified, terms, total
+from mbrl_symbolic.evaluation import compile_expression
+from mbrl_symbolic.expression import Expression, ExpressionError
+from mbrl_symbolic.front import FrontEntry, select_from_front
+
+from .rows import Rows
+
+Box = Tuple[np.ndarray, np.ndarray]
+
+
+def values(expr: Expression, rows: np.ndarray) -> np.ndarray:
+    """``expr`` on the rows ``rows`` (M, D), in double precision: (M,)."""
+    with torch.no_grad():
+        return compile_expression(expr, 0)(torch.as_tensor(rows, dtype=torch.float64),
+                                            torch.tensor(expr.constants, dtype=torch.float64)).numpy()
+
+
+def mse(expr: Expression, rows: Optional[Rows]) -> float:
+    """``expr``'s mean squared error on ``rows`` (x (M, D), t (M,)); NaN without rows."""
+    if rows is None or not len(rows[1]):
+        return math.nan
+    return float(np.mean((values(expr, rows[0]) - rows[1]) ** 2))
+
+
+def squared_errors(candidates: Sequence[FrontEntry], rows: Rows) -> np.ndarray:
+    """Each candidate's squared error on each of ``rows`` (x (N, D), t (N,)): (candidates, N), with
+    inf where a prediction is not finite, so that such a candidate is never the best."""
+    errors = np.stack([(values(e.expression, rows[0]) - rows[1]) ** 2 for e in candidates])
+    return np.where(np.isfinite(errors), errors, np.inf)
+
+
+def pole_box(rows: np.ndarray, margin: Optional[float]) -> Optional[Box]:
+    """The box of ``rows`` (N, D) widened by ``margin`` of its width on each side, where the planner
+    may sample; None without a margin (no pole check)."""
+    if margin is None:
+        return None
+    low, high = rows.min(axis=0), rows.max(axis=0)
+    return low - margin * (high - low), high + margin * (high - low)
+
+
+def has_pole(expr: Expression, box: Box, seed: int, samples: int = 4096) -> bool:
+    """Whether a divisor of ``expr`` changes sign or comes within 1e-6 of its own scale of zero
+    at ``samples`` uniform points of ``box`` (low (D,), high (D,)): a pole where the planner may
+    sample."""
+    denominators = expr.denominators()
+    if not denominators:
+        return False
+    points = np.random.default_rng(seed).uniform(box[0], box[1], (samples, len(box[0])))
+    for d in denominators:
+        v = values(d, points)
+        scale = np.nanmax(np.abs(v), initial=0.0)
+        if not np.isfinite(v).all() or (v.min() < 0 < v.max()) or np.abs(v).min() <= 1e-6 * scale:
+            return True
+    return False
+
+
+def choose(candidates: Sequence[FrontEntry], rule: str, box: Optional[Box], seed: int,
+           rows: Optional[Rows] = None, errors: Optional[np.ndarray] = None) -> FrontEntry:
+    """The candidate that ``rule`` (:func:`~mbrl_symbolic.front.select_from_front`) picks among
+    ``candidates`` without a pole in ``box`` (all of them where every one has a pole, or without a
+    box), smallest first. ``paired_se`` compares the candidates row by row: on their squared
+    ``errors`` (candidates, N) where given, else on the held-out ``rows``, where each candidate is
+    then scored again."""
+    order = sorted(range(len(candidates)), key=lambda i: (candidates[i].size, candidates[i].error))
+    if box is not None:
+        order = [i for i in order if not has_pole(candidates[i].expression, box, seed)] or order
+    shown = [candidates[i] for i in order]
+    if rule == "paired_se" and errors is None and rows is not None:
+        errors = squared_errors(shown, rows)
+        shown = [FrontEntry.scored(e.expression, e.size, row, e.criteria) for e, row in zip(shown, errors)]
+    elif errors is not None:
+        errors = errors[order]
+    return shown[select_from_front(shown, rule, errors)]
+
+
+def compact(expr: Expression, rows: np.ndarray, scale: float) -> Expression:
+    """``expr`` in sympy's canonical form (:func:`~mbrl_symbolic.algebra.simplified`) without
+    the terms of its top-level sum that stay below ``1e-6 * scale`` on ``rows`` (N, D), e.g. the
+    intercepts of 1e-10 that a search in float32 leaves in ``x' = x + 0.02 x_dot``; ``scale`` is
+    the target's standard deviation. The canonical form is kept only where it equals ``expr`` on
+    ``rows`` to float64 round-off (sympy's rewrites hold over the complex numbers, so outside an
+    operator's real domain they may differ)."""
+    candidate = simplified(expr)
+    if candidate is not expr and not _same_values(expr, candidate, rows):
+        return expr
+    try:
+        parts = terms(candidate)
+        kept = [p for p in parts if np.nanmax(np.abs(values(p, rows)), initial=0.0) > 1e-6 * scale]
+        return total(kept, expr.n_inputs) if len(kept) < len(parts) else candidate
+    except ExpressionError:  # a term sympy writes with a function that has no node form
+        return candidate
+
+
+def _same_values(a: Expression, b: Expression, rows: np.ndarray) -> bool:
+    before, after = values(a, rows), values(b, rows)
+    finite = np.isfinite(before)
+    return bool(np.array_equal(finite, np.isfinite(after)) and np.allclose(
+        after[finite], before[finite], rtol=1e-9, atol=1e-12 * (1 + np.abs(before[finite]).max(initial=0))))
