@@ -11,10 +11,14 @@ _target_: mbrl_symbolic.regressors.OperonRegressor
 # `aq` (a / sqrt(1 + b^2)) instead of `div`: no poles where the planner samples (docs/results.md).
 allowed_symbols: add,sub,mul,aq,constant,variable,sin,cos
 objectives: [r2, length]
-population_size: 1000
-generations: 1000
+# The search's size. A run that also trains other models (a sweep over dynamics_model) shrinks
+# every symbolic search with top-level keys that those models do not read, e.g.
+# ++symbolic_search.population_size=60 ++symbolic_search.generations=30 ++symbolic_search.max_evaluations=3000
+population_size: ${oc.select:symbolic_search.population_size,1000}
+generations: ${oc.select:symbolic_search.generations,1000}
+# The budget of one search, in row evaluations: the same on every machine (see OperonRegressor).
 row_evaluations: 2e8
-max_evaluations: 1000000
+max_evaluations: ${oc.select:symbolic_search.max_evaluations,1000000}
 chunks: 8
 patience: 1
 retry_r2: 0.999
