@@ -1,6 +1,7 @@
 """A fitted ensemble as a researcher reads it: every member's equations as text and LaTeX, its
 candidates and noise models (``equations.json``), and the elites' equations as Markdown
 (``equations.md``)."""
+import logging
 import math
 from typing import Any, Dict, Optional, Sequence
 
@@ -10,6 +11,8 @@ from mbrl_symbolic.algebra import to_sympy
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.front import FrontEntry
 from mbrl_symbolic.variables import Variables
+
+log = logging.getLogger(__name__)
 
 
 def noise_term(logvar: Expression, variables: Variables, digits: int = 4) -> str:
@@ -104,3 +107,13 @@ def markdown(report: Dict[str, Any]) -> str:
                       f"{_shown(e['beyond'])} beyond it" for lhs, e in entry.get("held_out", {}).items()]
             lines.append("")
     return "\n".join(lines)
+
+
+def log_elites(report: Dict[str, Any]) -> None:
+    """Logs each elite's equations of a :func:`report` (its reward as its law over the next
+    observation, where it has one)."""
+    for entry in report["members"]:
+        if entry["elite"]:
+            shown = dict(entry["equations"], **({"reward": entry["reward_law"]["equation"]}
+                                                 if "reward_law" in entry else {}))
+            log.info("member %d equations: %s", entry["member"], "; ".join(f"{lhs} = {rhs}" for lhs, rhs in shown.items()))

@@ -217,48 +217,6 @@ class Groups:
 
 GROUPS = {f.name: f.default_factory for f in fields(Groups)}
 
-# Release 0.1's names (overrides.<old>), which version 1.0 refuses with the key to use instead.
-# Any other overrides.symbolic_<key> was a regressor key: dynamics_model.regressor.<key>.
-RENAMED = {
-    "symbolic_fit_time_limit": "budget.fit_time_limit",
-    "symbolic_search_rows": "budget.search_rows",
-    "symbolic_model_selection": "selection.rule",
-    "symbolic_reuse_tolerance": "reuse.tolerance",
-    "symbolic_fit_backend": "backend.name",
-    "symbolic_noise_model": "noise.model",
-    "known_equations": "priors.known_equations",
-    "known_equations_mode": "priors.known_mode",
-    "seed_equations": "priors.seed_equations",
-    "obs_names": "variables.obs_names",
-    "act_names": "variables.act_names",
-}
-# Keys that version 1.0 removed, with where their setting went.
-REMOVED = {
-    "symbolic_pole_margin": "the pole check is part of the fit (mbrl_symbolic.fitting.FitSettings.pole_margin)",
-    "symbolic_ray_address": "Ray joins the cluster of the RAY_ADDRESS environment variable",
-    "symbolic_n_jobs": "the processes and Ray backends run one fit per core",
-    "symbolic_multistep_horizon": "multi-step constants were removed in 1.0 (docs/results.md section 9)",
-    "symbolic_multistep_iterations": "multi-step constants were removed in 1.0 (docs/results.md section 9)",
-}
-
-
-def refuse_release_01_keys(overrides: Optional[Mapping[str, Any]]) -> None:
-    """Raises a :class:`ConfigError` naming each release-0.1 key set in the run's ``overrides``
-    node and the key that replaces it."""
-    problems = []
-    for old in list(overrides or ()):
-        new = RENAMED.get(old) or (f"regressor.{old[len('symbolic_'):]}"
-                                   if old.startswith("symbolic_") and old not in REMOVED else None)
-        if new is not None:
-            problems.append(f"overrides.{old} was removed in mbrl-symbolic 1.0: set dynamics_model.{new} (per "
-                            f"environment: conf/symbolic_overrides/"
-                            f"{'<regressor>/' if new.startswith('regressor.') else ''}<overrides>.yaml)")
-        elif old in REMOVED:
-            problems.append(f"overrides.{old} was removed in mbrl-symbolic 1.0: {REMOVED[old]}")
-    if problems:
-        raise ConfigError("; ".join(problems) + ".")
-
-
 def build_groups(values: Mapping[str, Any]) -> Groups:
     """Each group from a dataclass instance, a mapping or a DictConfig (Hydra's node), or None for
     its defaults; a :class:`ConfigError` names a key that cannot work."""

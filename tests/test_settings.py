@@ -11,6 +11,7 @@ import torch
 from conftest import TINY_OPERON
 from mbrl_symbolic import ConfigError, SymbolicEnsemble, settings
 from mbrl_symbolic.backends import BACKENDS, make_backend
+from mbrl_symbolic.config import refuse_release_01_keys
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings
 from mbrl_symbolic.fitting.noise_model import fit_noise
@@ -77,13 +78,13 @@ def test_predict_refuses_what_it_cannot_read():
 
 def test_release_0_1_names_are_refused_with_the_key_that_replaced_each():
     with pytest.raises(ConfigError) as error:
-        settings.refuse_release_01_keys({"symbolic_model_selection": "bic", "symbolic_pole_margin": 0.2,
+        refuse_release_01_keys({"symbolic_model_selection": "bic", "symbolic_pole_margin": 0.2,
                                          "symbolic_max_evaluations": 10, "env": "toy_1d"})
     assert "overrides.symbolic_model_selection was removed in mbrl-symbolic 1.0: set dynamics_model.selection.rule" \
         in str(error.value)
     assert "set dynamics_model.regressor.max_evaluations" in str(error.value)
     assert "overrides.symbolic_pole_margin was removed in mbrl-symbolic 1.0: the pole check" in str(error.value)
-    settings.refuse_release_01_keys({"env": "toy_1d", "trial_length": 10})  # MBRL-lib's own keys pass
+    refuse_release_01_keys({"env": "toy_1d", "trial_length": 10})  # MBRL-lib's own keys pass
 
 
 @pytest.mark.parametrize("rule", ["paired-se", "typo"])

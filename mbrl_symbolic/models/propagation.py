@@ -35,3 +35,14 @@ def propagate(method: str, evaluator: Evaluator, noise: Optional[LogVariance], e
     mean = evaluator.routed(elites, x, constants, positions, guard)
     return mean, None if noise is None else noise.routed(elites, x, positions, guard)
 
+
+
+def every_member(evaluator: Evaluator, noise: Optional[LogVariance], x: torch.Tensor, constants: torch.Tensor,
+                 guard: OutputGuard) -> Tuple[torch.Tensor, Optional[torch.Tensor]]:
+    """``(mean, logvar)`` of every member, each (E, B, out), on rows ``x`` (B, in) or, member by
+    member, (E, B, in); ``logvar`` None without ``noise``."""
+    rows = [x[m] if x.ndim == 3 else x for m in range(len(evaluator.members))]
+    mean = guard(torch.stack([evaluator.member(m, r, constants) for m, r in enumerate(rows)]))
+    if noise is None:
+        return mean, None
+    return mean, torch.stack([noise.member(m, r, guard) for m, r in enumerate(rows)])

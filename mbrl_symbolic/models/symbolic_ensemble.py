@@ -1,27 +1,31 @@
 """A bootstrap ensemble of symbolic world models that MBRL-lib's stock PETS trains unchanged."""
 import functools
-import hashlib
 import logging
+import pathlib
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
+import sympy
 import torch
 from torch import nn
 
 from mbrl.models import Ensemble
 
+from mbrl_symbolic import persistence
 from mbrl_symbolic.backends import Backend, make_backend
-from mbrl_symbolic.checks import ConfigError, check_choice, check_number
+from mbrl_symbolic.checks import check_choice
 from mbrl_symbolic.evaluation import CompiledEvaluator, Evaluator, LogVariance, OutputGuard, members_with_constants
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import RoundResult, canonical_rows, fit_round, model_fit_settings
+from mbrl_symbolic.persistence import ModelFileError, ModelState
 from mbrl_symbolic.regressors import RegressorCfg, checked_regressor
-from mbrl_symbolic.settings import GROUPS, build_groups, cpu_count
+from mbrl_symbolic.settings import build_groups, cpu_count
+from mbrl_symbolic.report import log_elites, markdown, report
 from mbrl_symbolic.variables import model_variables
 
 from . import propagation
-from .files import ModelFiles
-from .scoring import Scoring
+from .rounds import EliteScores, PendingRows, score
+from .shapes import checked, checked_pair, members_rows, observation_size
 
 # A group as a dataclass of mbrl_symbolic.settings, a mapping, a DictConfig (Hydra's node) or None.
 GroupValue = Any
@@ -35,7 +39,7 @@ log = logging.getLogger(__name__)
 Array = Union[np.ndarray, torch.Tensor]
 
 
-class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
+class SymbolicEnsemble(Ensemble):
     """An ensemble of ``ensemble_size`` members, each one expression per output, found by symbolic
     regression on the member's bootstrap sample.
 
@@ -67,19 +71,11 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
                  variables: GroupValue = None, budget: GroupValue = None, selection: GroupValue = None,
                  reuse: GroupValue = None, backend: GroupValue = None, priors: GroupValue = None,
                  noise: GroupValue = None):
-        for key, value in (("ensemble_size", ensemble_size), ("in_size", in_size), ("out_size", out_size)):
-            check_number(f"dynamics_model.{key}", value, low=1, integer=True)
         check_choice("dynamics_model.propagation_method", propagation_method, propagation.METHODS)
-        given = dict(variables=variables, budget=budget, selection=selection, reuse=reuse, backend=backend,
-                     priors=priors, noise=noise)
-        assert set(given) == set(GROUPS)
-        g = build_groups(given)
+        g = build_groups(dict(variables=variables, budget=budget, selection=selection, reuse=reuse, backend=backend,
+                              priors=priors, noise=noise))
         v = g.variables
-        obs_size = out_size - int(v.learned_rewards)
-        if obs_size < 1 or (v.obs_process_fn is None and obs_size >= in_size):
-            raise ConfigError(
-                f"in_size={in_size} and out_size={out_size} (learned_rewards={v.learned_rewards}) do not describe "
-                "[obs, act] -> [obs, reward?]; leave in_size/out_size unset so MBRL-lib fills them from the env.")
+        obs_size = observation_size(in_size, out_size, ensemble_size, v.learned_rewards, v.obs_process_fn)
         super().__init__(ensemble_size, device, propagation_method, deterministic=g.noise.model is None)
         self.in_size, self.out_size, self.obs_size = in_size, out_size, obs_size
         self.regressor_cfg, self.fit_time_limit = checked_regressor(regressor, g.budget.fit_time_limit)
@@ -98,12 +94,11 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
         self.to(self.device)
         self.elite_models: List[int] = list(range(ensemble_size))
         self.fit_rounds = self.dropped_rows = self.time_bound_fits = 0
-        self._fingerprint, self.fronts, self.errors = "", [], []  # fronts, errors: [member][output]
+        self.fronts, self.errors = [], []  # [member][output]
         self.last_round: Optional[RoundResult] = None  # the last round of this process, for reports
-        self._pending: List[Tuple[np.ndarray, np.ndarray]] = []  # update's batches, not yet fitted
+        self._pending = PendingRows(ensemble_size)
         self._version = 0  # counts expression changes
-        # (expressions version, per-member sum of scores, number of scores) since the last update.
-        self._scores: Optional[Tuple[int, torch.Tensor, int]] = None
+        self._scores = EliteScores(ensemble_size)
         self._evaluator: Optional[Evaluator] = None
         self._noise: Optional[LogVariance] = None  # the noise models, if probabilistic (set below)
         zero = [[Expression.constant(0.0, in_size)] * out_size for _ in range(ensemble_size)]
@@ -150,7 +145,7 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
         Returns:
             self. Raises :class:`~mbrl_symbolic.backends.FitError` when a fit fails (nothing changes).
         """
-        x, y = self._members_rows(torch.as_tensor(x), torch.as_tensor(y))
+        x, y = members_rows(torch.as_tensor(x), torch.as_tensor(y), self.in_size, self.out_size, self.num_members)
         data = [canonical_rows(x[m], y[m]) for m in range(self.num_members)]
         if self._backend is None:
             self._backend = make_backend(self.groups.backend.name.value)
@@ -174,76 +169,42 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
             log.info("%d non-finite predictions guarded before fit %d", int(self.guard.nonfinite_outputs),
                      self.fit_rounds)
         self.guard.nonfinite_outputs.zero_()
-        self._fingerprint, self._pending = _fingerprint(data), []
+        self._pending.fitted(data)
         return self
 
     def predict(self, x: Array, clip: bool = True) -> np.ndarray:
         """Every member's outputs on raw inputs ``x`` (N, in_size): (E, N, out_size) float64 means;
         ``clip=False`` gives the expressions' own values, NaN and inf included."""
         self._ensure_fitted()
-        x = self._checked(torch.as_tensor(x, dtype=torch.float64), 2)
+        x = checked(torch.as_tensor(x, dtype=torch.float64), self.in_size, self.num_members, 2)
         with torch.no_grad():
             out = torch.stack([self._evaluator.member(m, x, self.constants) for m in range(self.num_members)])
             return (self.guard(out) if clip else out).cpu().numpy()
-
-    def _members_rows(self, x: torch.Tensor, y: torch.Tensor) -> Tuple[np.ndarray, np.ndarray]:
-        self._check_pair(x, y)
-        if x.ndim == 2:
-            x, y = x.expand(self.num_members, *x.shape), y.expand(self.num_members, *y.shape)
-        return x.detach().to("cpu", torch.float64).numpy(), y.detach().to("cpu", torch.float64).numpy()
 
     def update(self, model_in: torch.Tensor, optimizer: Optional[torch.optim.Optimizer] = None,
                target: Optional[torch.Tensor] = None) -> Tuple[float, Dict[str, Any]]:
         """Collects a (E, B, in) / (E, B, out) bootstrap batch for the :meth:`fit` of the next
         prediction (the optimizer is unused); returns the current model's MSE on the batch."""
-        self._pending.append(self._members_rows(model_in, target))
-        self._scores = None
+        self._pending.add(*members_rows(model_in, target, self.in_size, self.out_size, self.num_members))
+        self._scores.clear()
         with torch.no_grad():
-            pred = self._all_members(model_in)
+            pred = propagation.every_member(self._evaluator, None, model_in, self.constants, self.guard)[0]
             return ((pred - target.to(pred.dtype)) ** 2).mean().item(), {}
 
     def _ensure_fitted(self):
-        if not self._pending:
-            return
-        x = np.concatenate([p[0] for p in self._pending], axis=1)
-        y = np.concatenate([p[1] for p in self._pending], axis=1)
-        if _fingerprint([canonical_rows(x[m], y[m]) for m in range(self.num_members)]) == self._fingerprint:
-            self._pending = []  # a later epoch of the same round
-        else:
-            self.fit(x, y)  # keeps the rows if it fails, to try the round again
-
-    def _check_pair(self, model_in: torch.Tensor, target: Optional[torch.Tensor]):
-        if target is None:
-            raise ValueError("SymbolicEnsemble needs a target tensor (it is trained through MBRL-lib's wrapper).")
-        self._checked(model_in)
-        if target.shape[:-1] != model_in.shape[:-1] or target.shape[-1] != self.out_size:
-            raise ValueError(f"target must have shape {tuple(model_in.shape[:-1]) + (self.out_size,)}, "
-                             f"got {tuple(target.shape)}.")
-
-    def _checked(self, x: torch.Tensor, *ndims: int) -> torch.Tensor:
-        if x.ndim not in (ndims or (2, 3)) or x.shape[-1] != self.in_size:
-            shapes = " or ".join(f"({'E, ' if n == 3 else ''}B, {self.in_size})" for n in (ndims or (2, 3)))
-            raise ValueError(f"input must be {shapes}, got {tuple(x.shape)}.")
-        if x.ndim == 3 and x.shape[0] != self.num_members:
-            raise ValueError(f"3-D input must have {self.num_members} members first, got {x.shape[0]}.")
-        return x
+        rows = self._pending.take()
+        if rows is not None:
+            self.fit(*rows)  # keeps the rows if it fails, to try the round again
 
     # ------------------------------------------------------------------ prediction
-    def _all_members(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, in) or (E, B, in) -> guarded (E, B, out)."""
-        rows = [x[m] if x.ndim == 3 else x for m in range(self.num_members)]
-        return self.guard(torch.stack([self._evaluator.member(m, r, self.constants) for m, r in enumerate(rows)]))
-
     def forward(self, x: torch.Tensor, rng: Optional[torch.Generator] = None,  # type: ignore[override]
                 propagation_indices: Optional[torch.Tensor] = None,
                 use_propagation: bool = True) -> Tuple[torch.Tensor, Optional[torch.Tensor]]:
         """Predicts outputs; see the class docstring for shapes."""
         self._ensure_fitted()
-        self._checked(x)
+        checked(x, self.in_size, self.num_members)
         if not use_propagation or self.propagation_method is None:
-            logvar = None if self._noise is None else torch.stack(
-                [self._noise.member(m, x[m] if x.ndim == 3 else x, self.guard) for m in range(self.num_members)])
-            return self._all_members(x), logvar
+            return propagation.every_member(self._evaluator, self._noise, x, self.constants, self.guard)
         if self.propagation_method == "random_model":
             propagation_indices = self.sample_propagation_indices(x.shape[0], rng)
         return propagation.propagate(self.propagation_method, self._evaluator, self._noise, self.elite_models, x,
@@ -255,5 +216,100 @@ class SymbolicEnsemble(ModelFiles, Scoring, Ensemble):
         return torch.randint(len(self.elite_models), (batch_size,), generator=rng, device=device).to(self.device)
 
 
-def _fingerprint(data: Sequence[Tuple[np.ndarray, np.ndarray]]) -> str:
-    return hashlib.sha256(b"".join(x.tobytes() + y.tobytes() for x, y in data)).hexdigest()
+    # ------------------------------------------------------------------ MBRL-lib's trainer
+    def _score(self, model_in: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """Elementwise squared error, or Gaussian negative log-likelihood if probabilistic: (E, B, out)."""
+        return score(*self.forward(model_in, use_propagation=False), target)
+
+    def loss(self, model_in: torch.Tensor, target: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, Dict]:
+        """Mean squared error (Gaussian NLL if probabilistic) of every member on its slice of the batch."""
+        checked_pair(model_in, target, self.in_size, self.out_size, self.num_members)
+        return self._score(model_in, target).mean(), {}
+
+    def eval_score(self, model_in: torch.Tensor, target: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, Dict]:
+        """Non-reduced squared error (Gaussian NLL if probabilistic), (E, B, out_size), as
+        ``ModelTrainer.evaluate`` expects; also recorded for :meth:`set_elite`."""
+        checked_pair(model_in, target, self.in_size, self.out_size, self.num_members)
+        with torch.no_grad():
+            score = self._score(model_in, target)
+        self._scores.record(self._version, score)
+        return score, {}
+
+    def set_elite(self, elite_indices: Sequence[int]):
+        """Keeps ``len(elite_indices)`` elites, best first: when the model was scored by
+        :meth:`eval_score` since its expressions last changed, the members with the lowest mean of
+        those scores (:class:`~mbrl_symbolic.models.rounds.EliteScores`); otherwise (e.g. a restored
+        model) the given ones."""
+        elites = [int(i) for i in elite_indices]
+        if not elites or any(not 0 <= i < self.num_members for i in elites):
+            raise ValueError(f"elite indices must be in [0, {self.num_members}), got {elites}.")
+        ranked = self._scores.ranked(self._version)
+        self.elite_models = elites if ranked is None else ranked[:len(elites)]
+
+    # ------------------------------------------------------------------ state and files
+    def noise_expressions(self) -> List[List[Expression]]:
+        """The ``[member][output]`` log-variance expressions (empty for a deterministic ensemble)."""
+        return [] if self._noise is None else self._noise.members
+
+    def get_extra_state(self) -> Dict[str, Any]:
+        g = self.guard
+        state = ModelState(self.expressions(), list(self.elite_models), g.output_low.tolist(), g.output_high.tolist(),
+                           g.output_fallback.tolist(), self.fit_rounds, self._pending.fingerprint, self.fronts,
+                           self.errors, self.noise_expressions(), None)
+        return persistence.to_document(state, self.in_size, self.out_size)
+
+    def set_extra_state(self, state: Dict[str, Any]):
+        parsed = persistence.from_document(state, self.in_size, self.out_size, self.num_members)
+        if (self._noise is not None) != bool(parsed.logvars):  # checked before anything changes
+            raise ModelFileError("the file's noise model (logvars) does not fit this model: a probabilistic model "
+                                 "needs one, a deterministic one must have none")
+        self._set_expressions(parsed.members)
+        self.elite_models = parsed.elite_models
+        for name in ("output_low", "output_high", "output_fallback"):
+            getattr(self.guard, name).copy_(torch.tensor(getattr(parsed, name), dtype=torch.float64))
+        self.fit_rounds = parsed.fit_rounds
+        self._pending.restored(parsed.fingerprint)
+        self.fronts, self.errors = parsed.fronts, parsed.errors
+        if self._noise is not None:
+            self._noise = LogVariance(parsed.logvars, self.device)
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # The constants' shape depends on the expressions: rebuild them before torch copies values.
+        key = prefix + "_extra_state"
+        if key in state_dict:
+            self.set_extra_state(state_dict[key])
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
+    def save(self, save_dir: Union[str, pathlib.Path]):
+        """Writes the model (JSON, no pickle) and the equations as JSON and Markdown."""
+        self._ensure_fitted()
+        equations = self.equation_report()
+        persistence.write_model(pathlib.Path(save_dir), self.get_extra_state(), equations, markdown(equations))
+        log_elites(equations)
+
+    def load(self, load_dir: Union[str, pathlib.Path]):
+        """Loads a model written by :meth:`save`; raises :class:`ModelFileError` if it is unusable."""
+        path = pathlib.Path(load_dir) / persistence.MODEL_FNAME
+        try:
+            self.set_extra_state(persistence.read_document(path))
+        except ModelFileError as e:
+            raise ModelFileError(f"{path}: {e}") from e
+
+    def equations(self, member: Optional[int] = None, digits: Optional[int] = None) -> List[sympy.Eq]:
+        """Per output, ``name' = ...`` (or ``reward = ...``) in the raw input variables, of ``member``
+        (the best elite by default), constants rounded to ``digits`` significant digits if given."""
+        self._ensure_fitted()
+        member = self.elite_models[0] if member is None else int(member)
+        return self.variables.equations(self.expressions()[member], digits or 0)
+
+    def equation_report(self, digits: int = 4) -> Dict[str, Any]:
+        """Every member's equations (text and LaTeX) and the elites, as written to ``equations.json``,
+        with each output's held-out errors inside and beyond the fitted rows and each member's reward
+        law over the next observation when this process fitted the model (a loaded model file holds
+        neither: its reward is the composed expression)."""
+        self._ensure_fitted()
+        last = self.last_round
+        held_out = () if last is None else (last.inside, last.beyond)
+        return report(self.expressions(), self.elite_models, self.variables, self.fit_rounds, digits,
+                      self.fronts, self.noise_expressions(), held_out, () if last is None else last.reward_laws,
+                      self.time_bound_fits)
