@@ -2,12 +2,12 @@
 written atomically."""
 import json
 import math
-import os
 import pathlib
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional
 
 from mbrl_symbolic.expression import Expression, ExpressionError
+from mbrl_symbolic.files import atomic_write
 from mbrl_symbolic.front import FrontEntry
 
 FILE_FORMAT = "mbrl_symbolic.SymbolicEnsemble"
@@ -185,15 +185,9 @@ def read_document(path: pathlib.Path) -> Any:
         raise ModelFileError(f"cannot load symbolic model from {path}: {e}") from e
 
 
-def atomic_write(path: pathlib.Path, text: str) -> None:
-    """Writes ``text`` so that an interrupt leaves the previous complete file, never a truncated one."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
 def write_model(save_dir: pathlib.Path, document: Dict[str, Any], report: Dict[str, Any], markdown: str) -> None:
-    """Writes the model file, ``equations.json`` and ``equations.md`` into ``save_dir``."""
+    """Writes the model file, ``equations.json`` and ``equations.md`` into ``save_dir``, each
+    atomically (processes saving into one folder at once leave each file whole)."""
     atomic_write(save_dir / MODEL_FNAME, json.dumps(document, allow_nan=False))
     atomic_write(save_dir / EQUATIONS_JSON, json.dumps(report, indent=2))
     atomic_write(save_dir / EQUATIONS_MD, markdown)

@@ -16,7 +16,6 @@ import hashlib
 import importlib
 import json
 import logging
-import os
 import pathlib
 import re
 from typing import Any, Callable, Dict, List, Sequence, Union
@@ -28,6 +27,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 
 from mbrl_symbolic.config import register_resolvers
+from mbrl_symbolic.files import atomic_write
 
 log = logging.getLogger(__name__)
 Rows = Union[Dict[str, Any], List[Dict[str, Any]]]
@@ -45,12 +45,10 @@ def choice(group: str) -> str:
 
 
 def write_atomically(path: pathlib.Path, text: str) -> None:
-    """``path`` written whole or not at all (a temporary file, then ``os.replace``), so that two
-    jobs writing it at once, or a job that dies, never leave half a file."""
+    """``path`` written whole or not at all (:func:`mbrl_symbolic.files.atomic_write`), its folder
+    made first, so that two jobs writing it at once, or a job that dies, never leave half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic_write(path, text)
 
 
 def read_rows(out: pathlib.Path) -> List[Dict[str, Any]]:
