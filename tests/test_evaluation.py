@@ -230,7 +230,7 @@ def test_the_compiled_path_serves_float32_and_leaves_gradients_to_torch():
                                                                              "/lib/x86_64-linux-gnu")),
                     reason="glibc's vector math (libmvec) is not installed for the linker")
 def test_the_vector_math_build_runs_libmvec_and_agrees_with_the_scalar_build(monkeypatch):
-    from mbrl_symbolic.evaluation import compiled as module
+    from mbrl_symbolic.evaluation import c_build
 
     # Laws of ten libm functions, the hinges and acos's clamped edge, on rows with NaN, inf and tails.
     trees = [[("aq",), ("sin",), ("var", 0), ("cos",), ("mul",), ("const", 1.3), ("var", 1)],
@@ -241,11 +241,11 @@ def test_the_vector_math_build_runs_libmvec_and_agrees_with_the_scalar_build(mon
     x = torch.cat([torch.randn(997, 3, dtype=torch.float64) * 3,
                    torch.tensor([[np.nan, 0.0, 710.0], [np.inf, -1.0, -np.inf], [1e30, 1.0, -1.0]], dtype=torch.float64)])
     positions = torch.randint(3, (len(x),), generator=torch.Generator().manual_seed(0))
-    shipped = module.BUILDS
+    shipped = c_build.BUILDS
     for dtype, rtol in ((torch.float64, 1e-12), (torch.float32, 1e-5)):
         results = []
         for builds in (shipped, shipped[1:]):
-            monkeypatch.setattr(module, "BUILDS", builds)
+            monkeypatch.setattr(c_build, "BUILDS", builds)
             evaluator, guard = CompiledEvaluator(members), OutputGuard(4, 10.0)
             guard.set_band(np.full(4, -1e6), np.full(4, 1e6), np.zeros(4))
             with torch.no_grad():
@@ -286,14 +286,13 @@ def test_threads_split_a_large_batch_into_chunks_with_the_same_rows_and_counts(m
         module.CompiledEvaluator(members, threads=0)
 
 
-def test_without_a_c_compiler_the_torch_path_serves(monkeypatch, caplog):
-    from mbrl_symbolic.evaluation import compiled as module
-
+def test_without_a_c_compiler_the_torch_path_serves(monkeypatch, caplog, tmp_path):
     caplog.set_level("INFO")
-    monkeypatch.setattr(module, "compiler", lambda: None)
-    monkeypatch.setattr(module.CompiledEvaluator, "_unavailable_logged", False)
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # a folder with no cc, gcc or clang
+    monkeypatch.setattr(CompiledEvaluator, "_unavailable_logged", False)
     members = _members([[("mul",), ("const", 3.0), ("var", 0)]] * 6)
-    evaluator = module.CompiledEvaluator(members)
+    evaluator = CompiledEvaluator(members)
     x, positions = torch.randn(10, 3), torch.zeros(10, dtype=torch.int64)
     with torch.no_grad():
         out = evaluator.routed([0], x, torch.tensor(evaluator.initial_constants, dtype=torch.float64), positions)

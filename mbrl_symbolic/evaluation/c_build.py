@@ -1,0 +1,76 @@
+"""Building the compiled planner path's C source into a shared library with the system's C
+compiler, cached by the hash of the source, the flags and the host, and loading it through ctypes."""
+import ctypes
+import hashlib
+import os
+import pathlib
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+from typing import Optional
+
+def compiler() -> Optional[str]:
+    """The C compiler the fast path uses: ``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH."""
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def _cache_dir() -> pathlib.Path:
+    root = os.environ.get("MBRL_SYMBOLIC_CACHE") or os.path.join(tempfile.gettempdir(), f"mbrl_symbolic_{os.getuid()}")
+    path = pathlib.Path(root)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+# The compiler's flags and libraries, tried in turn. -march=native tunes the library to this CPU, so
+# the host is part of its name, as are the flags. The first links glibc's vector math (libmvec;
+# -z defs fails the link where one of its functions is missing); the second calls the scalar ones.
+_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fopenmp-simd", "-shared", "-fPIC")
+BUILDS = ((_FLAGS + ("-DMBRL_SYMBOLIC_MVEC", "-Wl,-z,defs"), ("-lmvec", "-lm")), (_FLAGS, ("-lm",)))
+
+
+def build(source: str) -> ctypes.CDLL:
+    """Compiles ``source`` into a shared library (cached by its hash) and loads it.
+
+    Raises:
+        RuntimeError: when there is no C compiler or it fails.
+    """
+    cc = compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
+    for flags, libraries in BUILDS:
+        digest = hashlib.sha256((source + " ".join(flags + libraries) + sys.platform + platform.node() + platform.machine()
+                                 ).encode()).hexdigest()[:24]
+        library = _cache_dir() / f"members_{digest}.so"
+        if library.exists():
+            break
+        src = library.with_suffix(f".{os.getpid()}.c")
+        src.write_text(source)
+        tmp = library.with_suffix(f".{os.getpid()}.so")
+        done = subprocess.run([cc, *flags, "-o", str(tmp), str(src), *libraries], capture_output=True, text=True)
+        src.unlink(missing_ok=True)
+        if done.returncode == 0:
+            os.replace(tmp, library)  # atomic: a concurrent process sees the whole library or none
+            _prune(library.parent)
+            break
+        tmp.unlink(missing_ok=True)
+    else:  # every build failed: the last one's error, the scalar build's
+        raise RuntimeError(f"{cc} failed: {done.stderr.strip()[:500]}")
+    lib = ctypes.CDLL(str(library))
+    for name in ("routed_f32", "routed_f64"):
+        fn = getattr(lib, name)
+        fn.restype = ctypes.c_int64
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64] + \
+            [ctypes.c_void_p] * 5
+    return lib
+
+
+def _prune(folder: pathlib.Path, keep: int = 256) -> None:
+    """Keeps the ``keep`` most recently built libraries: every round with new expressions adds one."""
+    libraries = sorted(folder.glob("members_*.so"), key=lambda p: p.stat().st_mtime)
+    for old in libraries[:-keep]:
+        old.unlink(missing_ok=True)
