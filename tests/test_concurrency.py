@@ -5,12 +5,16 @@ import multiprocessing
 import pathlib
 import re
 
+from mbrl_symbolic.evaluation.c_build import _prune, build
+from mbrl_symbolic.evaluation.c_source import c_source
+from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.persistence import EQUATIONS_JSON, EQUATIONS_MD, MODEL_FNAME, write_model
 
 # Forked, not spawned: the children run library code the test process has imported already, and
 # start in milliseconds where a spawned one would import torch again.
 FORK = multiprocessing.get_context("fork")
 WRITERS, SAVES = 3, 150
+LOADS = 4
 
 
 def _save_many(folder: pathlib.Path, writer: int) -> None:
@@ -41,3 +45,38 @@ def test_processes_saving_into_one_folder_at_once_each_leave_a_whole_file(tmp_pa
     # No temporary file is left behind.
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([MODEL_FNAME, EQUATIONS_JSON, EQUATIONS_MD])
     assert reads > 0
+
+
+def _prune_behind_newer_libraries(folder: pathlib.Path, stop) -> None:
+    # Another process that builds library after library: each is newer than every other one in the
+    # cache, so its prune (keeping only the newest) removes whatever the loading process found.
+    n = 0
+    while not stop.is_set():
+        (folder / f"members_other{n}.so").touch()
+        _prune(folder, keep=1)
+        n += 1
+
+
+def _build(source: str) -> None:
+    lib = build(source)
+    assert lib.routed_f32 is not None and lib.routed_f64 is not None
+
+
+def test_a_library_pruned_by_another_process_while_it_is_found_and_loaded_is_built_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("MBRL_SYMBOLIC_CACHE", str(tmp_path))
+    source = c_source([[Expression((("sin",), ("var", 0)), 1)]] * 2)
+    stop = FORK.Event()
+    pruner = FORK.Process(target=_prune_behind_newer_libraries, args=(tmp_path, stop))
+    pruner.start()
+    try:
+        # Each load in a process of its own, as a sweep's jobs do: a process that has loaded a
+        # library once finds it by its name without looking at the file again.
+        for _ in range(LOADS):
+            loader = FORK.Process(target=_build, args=(source,))
+            loader.start()
+            loader.join()
+            assert loader.exitcode == 0, "a build or load failed (its traceback is above)"
+    finally:
+        stop.set()
+        pruner.join()
+    assert pruner.exitcode == 0, "a prune failed on a file that another process removed meanwhile"

@@ -9,7 +9,9 @@ import shutil
 import subprocess
 import sys
 import tempfile
-from typing import Optional
+from typing import Optional, Sequence
+
+from mbrl_symbolic.files import replacing
 
 def compiler() -> Optional[str]:
     """The C compiler the fast path uses: ``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH."""
@@ -36,31 +38,48 @@ BUILDS = ((_FLAGS + ("-DMBRL_SYMBOLIC_MVEC", "-Wl,-z,defs"), ("-lmvec", "-lm")),
 def build(source: str) -> ctypes.CDLL:
     """Compiles ``source`` into a shared library (cached by its hash) and loads it.
 
+    Other processes may prune the cache at any moment, so a cached library is opened rather than
+    looked for first (one that is gone is built again), and a new one is loaded before it is put
+    in the cache, where a prune could take it.
+
     Raises:
         RuntimeError: when there is no C compiler or it fails.
     """
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
+    folder = _cache_dir()
     for flags, libraries in BUILDS:
         digest = hashlib.sha256((source + " ".join(flags + libraries) + sys.platform + platform.node() + platform.machine()
                                  ).encode()).hexdigest()[:24]
-        library = _cache_dir() / f"members_{digest}.so"
-        if library.exists():
-            break
-        src = library.with_suffix(f".{os.getpid()}.c")
-        src.write_text(source)
-        tmp = library.with_suffix(f".{os.getpid()}.so")
-        done = subprocess.run([cc, *flags, "-o", str(tmp), str(src), *libraries], capture_output=True, text=True)
-        src.unlink(missing_ok=True)
-        if done.returncode == 0:
-            os.replace(tmp, library)  # atomic: a concurrent process sees the whole library or none
-            _prune(library.parent)
-            break
-        tmp.unlink(missing_ok=True)
-    else:  # every build failed: the last one's error, the scalar build's
-        raise RuntimeError(f"{cc} failed: {done.stderr.strip()[:500]}")
-    lib = ctypes.CDLL(str(library))
+        library = folder / f"members_{digest}.so"
+        try:
+            return _typed(ctypes.CDLL(str(library)))
+        except OSError:  # not built yet, or pruned since
+            pass
+        try:
+            lib = _compile(cc, source, flags, libraries, library)
+        except RuntimeError as e:
+            error = e
+            continue
+        _prune(folder)
+        return _typed(lib)
+    raise error  # every build failed: the last one's error, the scalar build's
+
+
+def _compile(cc: str, source: str, flags: Sequence[str], libraries: Sequence[str], library: pathlib.Path) -> ctypes.CDLL:
+    """``source`` compiled into ``library``, loaded from its temporary name; raises RuntimeError
+    with the compiler's message when it fails."""
+    with tempfile.NamedTemporaryFile("w", suffix=".c", dir=library.parent) as src, replacing(library) as tmp:
+        src.write(source)
+        src.flush()
+        done = subprocess.run([cc, *flags, "-o", str(tmp), src.name, *libraries], capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"{cc} failed: {done.stderr.strip()[:500]}")
+        return ctypes.CDLL(str(tmp))
+
+
+def _typed(lib: ctypes.CDLL) -> ctypes.CDLL:
     for name in ("routed_f32", "routed_f64"):
         fn = getattr(lib, name)
         fn.restype = ctypes.c_int64
@@ -70,7 +89,13 @@ def build(source: str) -> ctypes.CDLL:
 
 
 def _prune(folder: pathlib.Path, keep: int = 256) -> None:
-    """Keeps the ``keep`` most recently built libraries: every round with new expressions adds one."""
-    libraries = sorted(folder.glob("members_*.so"), key=lambda p: p.stat().st_mtime)
-    for old in libraries[:-keep]:
+    """Keeps the ``keep`` most recently built libraries: every round with new expressions adds one.
+    A library that another process's prune removed meanwhile is passed over."""
+    built = []
+    for path in folder.glob("members_*.so"):
+        try:
+            built.append((path.stat().st_mtime, path))
+        except FileNotFoundError:
+            continue
+    for _, old in sorted(built)[:len(built) - keep]:
         old.unlink(missing_ok=True)
