@@ -300,13 +300,32 @@ def test_without_a_c_compiler_the_torch_path_serves(monkeypatch, caplog, tmp_pat
     assert evaluator.build_seconds is None and "no C compiler found" in caplog.text
 
 
-def test_on_other_devices_every_member_runs_and_one_gather_picks():
-    """The branch that serves CUDA, run on the meta device here: shapes and routing bookkeeping."""
-    members = _members([[("var", 0)], [("var", 1)]] * 3)
+def test_the_gather_that_serves_other_devices_routes_each_row_to_its_member():
+    """The accelerators' path (every member on every row, one gather), run on the CPU: its values
+    and gradients against each row through its own member; on a non-CPU device routed takes it."""
+    members = _members([[("mul",), ("const", 2.0), ("sin",), ("var", 0)], [("add",), ("var", 1), ("const", -1.0)],
+                        [("aq",), ("var", 2), ("var", 0)], [("mul",), ("const", 0.5), ("exp",), ("var", 1)],
+                        [("sub",), ("var", 0), ("mul",), ("const", 3.0), ("var", 2)], [("log",), ("var", 1)]])
     evaluator = TracedEvaluator(members)
-    x = torch.empty(8, 3, device="meta")
-    out = evaluator.routed([0, 2], x, torch.zeros(0, device="meta"), torch.zeros(8, dtype=torch.int64, device="meta"))
-    assert out.shape == (8, 2) and out.device.type == "meta"
+    x = torch.randn(64, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    routes = [2, 0, 1, 0]  # a member may serve two routes
+    positions = torch.randint(len(routes), (64,), generator=torch.Generator().manual_seed(1))
+    c = torch.tensor(evaluator.initial_constants, dtype=torch.float64, requires_grad=True)
+    expected = torch.cat([evaluator.member(routes[k], x[i:i + 1], c) for i, k in enumerate(positions.tolist())])
+    assert {routes[k] for k in positions.tolist()} == {0, 1, 2}
+    assert torch.isnan(expected).any()  # log of a negative input: NaN goes through the gather as a value
+    gathered = evaluator.routed_by_gather(routes, x, c, positions)
+    torch.testing.assert_close(gathered, expected, rtol=0, atol=0, equal_nan=True)
+    torch.testing.assert_close(evaluator.routed_by_rows(routes, x, c, positions), expected, rtol=0, atol=0,
+                               equal_nan=True)
+    finite = torch.isfinite(expected)
+    grad_gathered, = torch.autograd.grad(gathered[finite].sum(), c)
+    grad_expected, = torch.autograd.grad(expected[finite].sum(), c)
+    torch.testing.assert_close(grad_gathered, grad_expected, rtol=1e-12, atol=0)
+    # routed picks the gather off the CPU: the meta device has shapes but no values, so the rows
+    # path (which reads the positions on the host) could not run there.
+    meta = evaluator.routed(routes, x.to("meta"), c.detach().to("meta"), positions.to("meta"))
+    assert meta.shape == (64, 2) and meta.device.type == "meta"
 
 
 def test_the_flat_constant_vector_is_laid_out_member_by_member_and_output_by_output():

@@ -35,16 +35,28 @@ class Evaluator(abc.ABC):
     def routed(self, members: Sequence[int], x: torch.Tensor, constants: torch.Tensor, positions: torch.Tensor,
                guard: Optional[OutputGuard] = None) -> torch.Tensor:
         """Row ``i`` of ``x`` (B, n_inputs) through member ``members[positions[i]]``, then through
-        ``guard`` if given: (B, n_outputs). Rows are gathered per member on the CPU; on other
-        devices every member runs on every row and one gather picks, which needs no host sync."""
-        if x.device.type != "cpu":
-            every = torch.stack([self.member(m, x, constants) for m in members])  # (len(members), B, out)
-            index = positions.to(x.device).view(1, -1, 1).expand(1, x.shape[0], self.n_outputs)
-            out = every.gather(0, index).squeeze(0)
-        else:
-            out = x.new_zeros(x.shape[0], self.n_outputs)
-            for k, m in enumerate(members):
-                rows = (positions == k).nonzero().squeeze(1)
-                if rows.numel():
-                    out = out.index_copy(0, rows, self.member(m, x[rows], constants))
+        ``guard`` if given: (B, n_outputs). On the CPU by :meth:`routed_by_rows`; on other
+        devices by :meth:`routed_by_gather`, which needs no host sync."""
+        route = self.routed_by_rows if x.device.type == "cpu" else self.routed_by_gather
+        out = route(members, x, constants, positions)
         return out if guard is None else guard(out)
+
+    def routed_by_rows(self, members: Sequence[int], x: torch.Tensor, constants: torch.Tensor,
+                       positions: torch.Tensor) -> torch.Tensor:
+        """Unguarded :meth:`routed`, each member on its own rows of ``x`` (B, n_inputs), gathered
+        by index (the host reads which rows those are): (B, n_outputs)."""
+        out = x.new_zeros(x.shape[0], self.n_outputs)
+        for k, m in enumerate(members):
+            rows = (positions == k).nonzero().squeeze(1)
+            if rows.numel():
+                out = out.index_copy(0, rows, self.member(m, x[rows], constants))
+        return out
+
+    def routed_by_gather(self, members: Sequence[int], x: torch.Tensor, constants: torch.Tensor,
+                         positions: torch.Tensor) -> torch.Tensor:
+        """Unguarded :meth:`routed`, every member on every row of ``x`` (B, n_inputs), then one
+        gather picks each row's: (B, n_outputs). Nothing is read back to the host, so on an
+        accelerator the work stays queued; it works on any device (the tests run it on the CPU)."""
+        every = torch.stack([self.member(m, x, constants) for m in members])  # (len(members), B, n_outputs)
+        index = positions.to(x.device).view(1, -1, 1).expand(1, x.shape[0], self.n_outputs)
+        return every.gather(0, index).squeeze(0)
