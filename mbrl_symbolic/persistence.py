@@ -6,8 +6,8 @@ import pathlib
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional
 
+from mbrl_symbolic.atomic import atomic_write
 from mbrl_symbolic.expression import Expression, ExpressionError
-from mbrl_symbolic.files import atomic_write
 from mbrl_symbolic.front import FrontEntry
 
 FILE_FORMAT = "mbrl_symbolic.SymbolicEnsemble"

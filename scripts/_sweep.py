@@ -26,8 +26,8 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 
+from mbrl_symbolic.atomic import atomic_write
 from mbrl_symbolic.config import register_resolvers
-from mbrl_symbolic.files import atomic_write
 
 log = logging.getLogger(__name__)
 Rows = Union[Dict[str, Any], List[Dict[str, Any]]]
@@ -45,7 +45,7 @@ def choice(group: str) -> str:
 
 
 def write_atomically(path: pathlib.Path, text: str) -> None:
-    """``path`` written whole or not at all (:func:`mbrl_symbolic.files.atomic_write`), its folder
+    """``path`` written whole or not at all (:func:`mbrl_symbolic.atomic.atomic_write`), its folder
     made first, so that two jobs writing it at once, or a job that dies, never leave half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(path, text)

@@ -11,7 +11,7 @@ import sys
 import tempfile
 from typing import Optional, Sequence
 
-from mbrl_symbolic.files import replacing
+from mbrl_symbolic.atomic import replacing
 
 def compiler() -> Optional[str]:
     """The C compiler the fast path uses: ``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH."""
