@@ -67,7 +67,8 @@ def build(source: str) -> ctypes.CDLL:
     raise error  # every build failed: the last one's error, the scalar build's
 
 
-def _compile(cc: str, source: str, flags: Sequence[str], libraries: Sequence[str], library: pathlib.Path) -> ctypes.CDLL:
+def _compile(cc: str, source: str, flags: Sequence[str], libraries: Sequence[str],
+             library: pathlib.Path) -> ctypes.CDLL:
     """``source`` compiled into ``library``, loaded from its temporary name; raises RuntimeError
     with the compiler's message when it fails."""
     with tempfile.NamedTemporaryFile("w", suffix=".c", dir=library.parent) as src, replacing(library) as tmp:
