@@ -1,6 +1,7 @@
 """Evaluating an ensemble's expressions on tensors: the protocol (:mod:`.base`), the flat constant
 vector's layout (:mod:`.constants`), the traced torch path (:mod:`.traced`), the compiled planner
-path (:mod:`.compiled`), the output guard, the noise models' log-variances and the members' data support."""
+path (:mod:`.compiled`, its C source in :mod:`.c_source`, built and cached by :mod:`.c_build`), the
+output guard, the noise models' log-variances and the members' data support."""
 from .base import Evaluator
 from .compiled import CompiledEvaluator
 from .constants import constant_offsets, flat_constants, members_with_constants
