@@ -16,7 +16,6 @@ import hashlib
 import importlib
 import json
 import logging
-import os
 import pathlib
 import re
 from typing import Any, Callable, Dict, List, Sequence, Union
@@ -27,6 +26,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 
+from mbrl_symbolic.atomic import atomic_write
 from mbrl_symbolic.config import register_resolvers
 
 log = logging.getLogger(__name__)
@@ -45,12 +45,10 @@ def choice(group: str) -> str:
 
 
 def write_atomically(path: pathlib.Path, text: str) -> None:
-    """``path`` written whole or not at all (a temporary file, then ``os.replace``), so that two
-    jobs writing it at once, or a job that dies, never leave half a file."""
+    """``path`` written whole or not at all (:func:`mbrl_symbolic.atomic.atomic_write`), its folder
+    made first, so that two jobs writing it at once, or a job that dies, never leave half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic_write(path, text)
 
 
 def read_rows(out: pathlib.Path) -> List[Dict[str, Any]]:

@@ -230,7 +230,7 @@ def test_the_compiled_path_serves_float32_and_leaves_gradients_to_torch():
                                                                              "/lib/x86_64-linux-gnu")),
                     reason="glibc's vector math (libmvec) is not installed for the linker")
 def test_the_vector_math_build_runs_libmvec_and_agrees_with_the_scalar_build(monkeypatch):
-    from mbrl_symbolic.evaluation import compiled as module
+    from mbrl_symbolic.evaluation import c_build
 
     # Laws of ten libm functions, the hinges and acos's clamped edge, on rows with NaN, inf and tails.
     trees = [[("aq",), ("sin",), ("var", 0), ("cos",), ("mul",), ("const", 1.3), ("var", 1)],
@@ -241,11 +241,11 @@ def test_the_vector_math_build_runs_libmvec_and_agrees_with_the_scalar_build(mon
     x = torch.cat([torch.randn(997, 3, dtype=torch.float64) * 3,
                    torch.tensor([[np.nan, 0.0, 710.0], [np.inf, -1.0, -np.inf], [1e30, 1.0, -1.0]], dtype=torch.float64)])
     positions = torch.randint(3, (len(x),), generator=torch.Generator().manual_seed(0))
-    shipped = module.BUILDS
+    shipped = c_build.BUILDS
     for dtype, rtol in ((torch.float64, 1e-12), (torch.float32, 1e-5)):
         results = []
         for builds in (shipped, shipped[1:]):
-            monkeypatch.setattr(module, "BUILDS", builds)
+            monkeypatch.setattr(c_build, "BUILDS", builds)
             evaluator, guard = CompiledEvaluator(members), OutputGuard(4, 10.0)
             guard.set_band(np.full(4, -1e6), np.full(4, 1e6), np.zeros(4))
             with torch.no_grad():
@@ -286,14 +286,13 @@ def test_threads_split_a_large_batch_into_chunks_with_the_same_rows_and_counts(m
         module.CompiledEvaluator(members, threads=0)
 
 
-def test_without_a_c_compiler_the_torch_path_serves(monkeypatch, caplog):
-    from mbrl_symbolic.evaluation import compiled as module
-
+def test_without_a_c_compiler_the_torch_path_serves(monkeypatch, caplog, tmp_path):
     caplog.set_level("INFO")
-    monkeypatch.setattr(module, "compiler", lambda: None)
-    monkeypatch.setattr(module.CompiledEvaluator, "_unavailable_logged", False)
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # a folder with no cc, gcc or clang
+    monkeypatch.setattr(CompiledEvaluator, "_unavailable_logged", False)
     members = _members([[("mul",), ("const", 3.0), ("var", 0)]] * 6)
-    evaluator = module.CompiledEvaluator(members)
+    evaluator = CompiledEvaluator(members)
     x, positions = torch.randn(10, 3), torch.zeros(10, dtype=torch.int64)
     with torch.no_grad():
         out = evaluator.routed([0], x, torch.tensor(evaluator.initial_constants, dtype=torch.float64), positions)
@@ -301,13 +300,32 @@ def test_without_a_c_compiler_the_torch_path_serves(monkeypatch, caplog):
     assert evaluator.build_seconds is None and "no C compiler found" in caplog.text
 
 
-def test_on_other_devices_every_member_runs_and_one_gather_picks():
-    """The branch that serves CUDA, run on the meta device here: shapes and routing bookkeeping."""
-    members = _members([[("var", 0)], [("var", 1)]] * 3)
+def test_the_gather_that_serves_other_devices_routes_each_row_to_its_member():
+    """The accelerators' path (every member on every row, one gather), run on the CPU: its values
+    and gradients against each row through its own member; on a non-CPU device routed takes it."""
+    members = _members([[("mul",), ("const", 2.0), ("sin",), ("var", 0)], [("add",), ("var", 1), ("const", -1.0)],
+                        [("aq",), ("var", 2), ("var", 0)], [("mul",), ("const", 0.5), ("exp",), ("var", 1)],
+                        [("sub",), ("var", 0), ("mul",), ("const", 3.0), ("var", 2)], [("log",), ("var", 1)]])
     evaluator = TracedEvaluator(members)
-    x = torch.empty(8, 3, device="meta")
-    out = evaluator.routed([0, 2], x, torch.zeros(0, device="meta"), torch.zeros(8, dtype=torch.int64, device="meta"))
-    assert out.shape == (8, 2) and out.device.type == "meta"
+    x = torch.randn(64, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    routes = [2, 0, 1, 0]  # a member may serve two routes
+    positions = torch.randint(len(routes), (64,), generator=torch.Generator().manual_seed(1))
+    c = torch.tensor(evaluator.initial_constants, dtype=torch.float64, requires_grad=True)
+    expected = torch.cat([evaluator.member(routes[k], x[i:i + 1], c) for i, k in enumerate(positions.tolist())])
+    assert {routes[k] for k in positions.tolist()} == {0, 1, 2}
+    assert torch.isnan(expected).any()  # log of a negative input: NaN goes through the gather as a value
+    gathered = evaluator.routed_by_gather(routes, x, c, positions)
+    torch.testing.assert_close(gathered, expected, rtol=0, atol=0, equal_nan=True)
+    torch.testing.assert_close(evaluator.routed_by_rows(routes, x, c, positions), expected, rtol=0, atol=0,
+                               equal_nan=True)
+    finite = torch.isfinite(expected)
+    grad_gathered, = torch.autograd.grad(gathered[finite].sum(), c)
+    grad_expected, = torch.autograd.grad(expected[finite].sum(), c)
+    torch.testing.assert_close(grad_gathered, grad_expected, rtol=1e-12, atol=0)
+    # routed picks the gather off the CPU: the meta device has shapes but no values, so the rows
+    # path (which reads the positions on the host) could not run there.
+    meta = evaluator.routed(routes, x.to("meta"), c.detach().to("meta"), positions.to("meta"))
+    assert meta.shape == (64, 2) and meta.device.type == "meta"
 
 
 def test_the_flat_constant_vector_is_laid_out_member_by_member_and_output_by_output():
