@@ -41,8 +41,6 @@ class ModelState:
             first round and for files of version 1).
         logvars: ``logvars[m][o]``, the log-variance expression of a probabilistic ensemble's
             noise model (empty for a deterministic one).
-        support: the members' data support of the epistemic variance
-            (:meth:`~mbrl_symbolic.evaluation.DataSupport.to_json`; None: none).
     """
 
     members: List[List[Expression]]
@@ -55,7 +53,6 @@ class ModelState:
     fronts: List[List[List[FrontEntry]]] = field(default_factory=list)
     errors: List[List[float]] = field(default_factory=list)
     logvars: List[List[Expression]] = field(default_factory=list)
-    support: Optional[Dict[str, List]] = None
 
 
 def _number(value: float) -> Any:
@@ -81,7 +78,6 @@ def to_document(state: ModelState, in_size: int, out_size: int) -> Dict[str, Any
                      for e in front] for front in row] for row in state.fronts],
         "errors": [[_number(e) for e in row] for row in state.errors],
         "logvars": [[e.to_json() for e in row] for row in state.logvars],
-        **({} if state.support is None else {"support": state.support}),
     }
 
 
@@ -129,10 +125,9 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
     if not isinstance(logvars, list) or (logvars and (len(logvars) != ensemble_size or any(
             not isinstance(row, list) or len(row) != out_size for row in logvars))):
         raise ModelFileError(f"logvars must be empty or {ensemble_size} lists of {out_size} expressions")
-    support = doc.get("support")
-    if support is not None and not _support_ok(support, ensemble_size, in_size, out_size):
-        raise ModelFileError(f"support must hold low, high and scale as {ensemble_size} lists of {in_size} finite "
-                             f"numbers and prior as {out_size}")
+    if doc.get("support") is not None:  # written by release 0.1 with noise.epistemic > 0
+        raise ModelFileError("support (noise.epistemic's variance beyond the data) was removed in mbrl-symbolic 1.0, "
+                             "and this model's noise depends on it: fit the model again")
     try:
         parsed_logvars = [[Expression.from_json(e, in_size) for e in row] for row in logvars]
         parsed = [[Expression.from_json(e, in_size) for e in row] for row in members]
@@ -144,17 +139,7 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
                       output_fallback=[float(v) for v in doc["output_fallback"]], fit_rounds=doc["fit_rounds"],
                       fingerprint=doc["fingerprint"], fronts=parsed_fronts,
                       errors=[[math.nan if e is None else float(e) for e in row] for row in errors],
-                      logvars=parsed_logvars, support=support)
-
-
-def _support_ok(support: Any, ensemble_size: int, in_size: int, out_size: int) -> bool:
-    def numbers(values: Any, n: int) -> bool:
-        return isinstance(values, list) and len(values) == n and all(
-            type(v) in (int, float) and math.isfinite(v) for v in values)
-
-    return isinstance(support, dict) and numbers(support.get("prior"), out_size) and all(
-        isinstance(support.get(k), list) and len(support[k]) == ensemble_size
-        and all(numbers(row, in_size) for row in support[k]) for k in ("low", "high", "scale"))
+                      logvars=parsed_logvars)
 
 
 def _entry(doc: Any, in_size: int) -> FrontEntry:

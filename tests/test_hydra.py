@@ -122,7 +122,7 @@ def test_cli_defaults_are_symbolic_pets_on_toy_1d():
 def test_equations_use_the_environments_variable_names(overrides, obs, act):
     cfg = mbrl_main_cfg("dynamics_model=symbolic", *overrides)
     env, model, _ = build_pets_parts(cfg)
-    assert model.model.obs_names == obs and model.model.act_names == act
+    assert model.model.variables.observations == obs and model.model.variables.actions == act
 
 
 def test_per_environment_settings_come_from_symbolic_overrides_and_the_command_line_wins(tmp_path):
@@ -192,7 +192,7 @@ def test_mbrl_main_yaml_sees_plugin_groups():
     cfg = mbrl_main_cfg("dynamics_model=symbolic", "overrides=pets_toy_1d")
     env, model, agent = build_pets_parts(cfg)
     assert isinstance(model.model, SymbolicEnsemble)
-    assert model.model.obs_names == ["s"] and model.num_elites == 3
+    assert model.model.variables.observations == ["s"] and model.num_elites == 3
     assert isinstance(agent.optimizer.optimizer, mbrl.planning.CEMOptimizer)
 
 

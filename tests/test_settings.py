@@ -110,3 +110,20 @@ def test_the_composed_node_has_at_most_25_keys_outside_the_regressor():
     keys = [f"{g}.{k}" for g in settings.GROUPS for k in cfg[g]]
     keys += [k for k in cfg if k not in settings.GROUPS and k not in ("regressor", "_target_", "_recursive_")]
     assert len(keys) <= 25, keys
+
+
+def test_by_default_the_equations_depend_on_the_seed_and_the_data_not_on_the_clock():
+    from test_hydra import plugin_cfg
+
+    for overrides in ("pets_toy_1d", "pets_cartpole"):
+        node = plugin_cfg(f"overrides={overrides}").dynamics_model
+        # No search stops at a wall time; the round's safety net sits far above any round measured.
+        assert node.regressor.max_time is None and node.budget.fit_time_limit >= 3600
+        assert node.regressor.n_threads is None  # the cores, as the backend shares them
+
+
+def test_concurrency_follows_the_machines_cores():
+    assert SymbolicEnsemble(2, 2, "cpu", TINY_OPERON).settings.threads == settings.cpu_count()
+    for name in ("processes", "ray"):  # fits side by side: one thread each, one fit per core
+        assert SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, backend={"name": name}).settings.threads == 1
+    assert make_backend("processes").n_jobs == settings.cpu_count()

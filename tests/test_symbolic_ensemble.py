@@ -401,7 +401,6 @@ def test_non_finite_predictions_are_guarded_and_counted(trained):
     ({"out_size": 5}, "do not describe"),
     ({"variables": {"obs_names": ["s", "t"]}}, "obs_names must list 1"),
     ({"variables": {"obs_names": ["s"], "act_names": ["s"]}}, "must not share a name"),
-    ({"evaluator": {"threads": 0}}, r"unexpected keyword argument 'evaluator'"),
     ({"budget": {"fit_time_limit": -1}}, r"budget.fit_time_limit must be a number > 0 or null"),
     ({"selection": {"rule": "bogus"}}, r"selection.*bogus.*one_se, paired_se, best, bic, mdl"),
     ({"budget": {"search_rowz": 3}}, r"budget.*search_rowz"),

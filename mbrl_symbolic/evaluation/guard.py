@@ -12,10 +12,12 @@ class OutputGuard(nn.Module):
 
     Args:
         out_size (int): number of outputs; predictions have shape (..., out_size).
-        margin (float): the band is the targets' [low, high] widened by ``margin`` times its width.
+        margin (float): the band is the targets' [low, high] widened by ``margin`` times its width:
+            by default far enough for any law that holds, close enough that no runaway value
+            reaches the planner.
     """
 
-    def __init__(self, out_size: int, margin: float):
+    def __init__(self, out_size: int, margin: float = 10.0):
         super().__init__()
         self.margin = float(margin)
         # The largest finite double, not inf, so that an unfitted model still saves as JSON.

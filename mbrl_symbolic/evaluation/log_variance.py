@@ -1,13 +1,12 @@
 """A probabilistic ensemble's noise: ``[member][output]`` log-variance expressions, evaluated and
 bounded to the guard's band."""
-from typing import List, Optional, Sequence
+from typing import List, Sequence
 
 import torch
 
 from mbrl_symbolic.expression import Expression
 
 from .guard import OutputGuard
-from .support import DataSupport
 from .traced import TracedEvaluator
 
 
@@ -20,15 +19,11 @@ class LogVariance:
     Args:
         members (sequence of sequences of Expression): ``members[m][o]``.
         device (torch.device): where the constants live.
-        support (DataSupport, optional): each member's epistemic variance beyond its data, added
-            to the noise model's variance.
     """
 
-    def __init__(self, members: Sequence[Sequence[Expression]], device: torch.device,
-                 support: Optional[DataSupport] = None):
+    def __init__(self, members: Sequence[Sequence[Expression]], device: torch.device):
         self.evaluator = TracedEvaluator(members)
         self.constants = torch.tensor(self.evaluator.initial_constants, dtype=torch.float64, device=device)
-        self.support = support
 
     @property
     def members(self) -> List[List[Expression]]:
@@ -36,28 +31,15 @@ class LogVariance:
 
     def to(self, device: torch.device) -> "LogVariance":
         self.constants = self.constants.to(device)
-        if self.support is not None:
-            self.support.to(device)
         return self
 
     def member(self, m: int, x: torch.Tensor, guard: OutputGuard) -> torch.Tensor:
         """Member ``m``'s log-variances on ``x`` (B, in): (B, out)."""
-        logvar = self.evaluator.member(m, x, self.constants)
-        if self.support is not None:
-            logvar = self._with(logvar, self.support.variance(m, x))
-        return self.bounded(logvar, guard)
+        return self.bounded(self.evaluator.member(m, x, self.constants), guard)
 
     def routed(self, members: Sequence[int], x: torch.Tensor, positions: torch.Tensor, guard: OutputGuard
                ) -> torch.Tensor:
-        logvar = self.evaluator.routed(members, x, self.constants, positions)
-        if self.support is not None:
-            logvar = self._with(logvar, self.support.routed(members, x, positions))
-        return self.bounded(logvar, guard)
-
-    @staticmethod
-    def _with(logvar: torch.Tensor, epistemic: torch.Tensor) -> torch.Tensor:
-        # log(exp(a) + b), exact where b is 0 (inside a member's data) and without overflow.
-        return torch.logaddexp(logvar, torch.log(epistemic.to(logvar.dtype)))
+        return self.bounded(self.evaluator.routed(members, x, self.constants, positions), guard)
 
     @staticmethod
     def bounded(logvar: torch.Tensor, guard: OutputGuard) -> torch.Tensor:

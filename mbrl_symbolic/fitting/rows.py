@@ -22,10 +22,15 @@ def _joined(data: Sequence[Rows]) -> List[np.ndarray]:
     return [np.ascontiguousarray(np.concatenate([x, y], axis=1)) for x, y in data]
 
 
+def _as_rows(rows: np.ndarray) -> np.ndarray:
+    """Each row of ``rows`` (N, K) as one opaque item (N,), equal where the rows' bytes are."""
+    rows = np.ascontiguousarray(rows)
+    return rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
+
+
 def _without(rows: np.ndarray, excluded: np.ndarray, width: int) -> Rows:
     """The rows of ``rows`` (inputs, then targets, as one array) that ``excluded`` lacks, as (x, y)."""
-    keys = {r.tobytes() for r in excluded}
-    kept = rows[[r.tobytes() not in keys for r in rows]]
+    kept = rows[~np.isin(_as_rows(rows), _as_rows(excluded))]
     return kept[:, :width], kept[:, width:]
 
 

@@ -29,10 +29,6 @@ from .shapes import checked, checked_pair, members_rows, observation_size
 
 # A group as a dataclass of mbrl_symbolic.settings, a mapping, a DictConfig (Hydra's node) or None.
 GroupValue = Any
-# How far beyond the training targets' range a prediction may go, in multiples of its width, before
-# the guard clips it: far enough for any law that holds, close enough that no runaway value reaches
-# the planner.
-OUTPUT_CLIP_MARGIN = 10.0
 
 log = logging.getLogger(__name__)
 
@@ -81,7 +77,6 @@ class SymbolicEnsemble(Ensemble):
         self.regressor_cfg, self.fit_time_limit = checked_regressor(regressor, g.budget.fit_time_limit)
         self.variables = model_variables(in_size, obs_size, v.obs_names, v.act_names, v.obs_process_fn,
                                          v.target_is_delta, v.no_delta_list, v.learned_rewards, v.env)
-        self.obs_names, self.act_names = self.variables.observations, self.variables.actions
         self.groups = g
         self.settings = model_fit_settings(self.regressor_cfg, g, self.variables, in_size)
         # The planner's batches use every core: the searches are idle while PETS plans.
@@ -90,7 +85,7 @@ class SymbolicEnsemble(Ensemble):
         self.seed = int(seed)
 
         self.constants = nn.Parameter(torch.zeros(0, dtype=torch.float64, device=self.device))
-        self.guard = OutputGuard(out_size, OUTPUT_CLIP_MARGIN)
+        self.guard = OutputGuard(out_size)
         self.to(self.device)
         self.elite_models: List[int] = list(range(ensemble_size))
         self.fit_rounds = self.dropped_rows = self.time_bound_fits = 0
@@ -137,14 +132,10 @@ class SymbolicEnsemble(Ensemble):
 
     # ------------------------------------------------------------------ training
     def fit(self, x: Array, y: Array) -> "SymbolicEnsemble":
-        """One training round: member m's expressions are fitted on rows ``x[m]``, targets ``y[m]``.
-
-        Args:
-            x: raw inputs, (E, N, in_size) per member, or (N, in_size) for every member alike.
-            y: targets, (E, N, out_size) or (N, out_size). Rows with NaN or inf are dropped and counted.
-        Returns:
-            self. Raises :class:`~mbrl_symbolic.backends.FitError` when a fit fails (nothing changes).
-        """
+        """One training round: member m's expressions are fitted on raw inputs ``x[m]`` (N, in_size)
+        and targets ``y[m]`` (N, out_size), or all members on ``x`` (N, in_size) and ``y`` (N,
+        out_size). Rows with NaN or inf are dropped and counted. A fit that fails raises
+        :class:`~mbrl_symbolic.backends.FitError` and changes nothing."""
         x, y = members_rows(torch.as_tensor(x), torch.as_tensor(y), self.in_size, self.out_size, self.num_members)
         data = [canonical_rows(x[m], y[m]) for m in range(self.num_members)]
         if self._backend is None:
@@ -166,8 +157,7 @@ class SymbolicEnsemble(Ensemble):
         self.dropped_rows += result.dropped_rows
         self.time_bound_fits += result.time_bound_fits
         if self.guard.nonfinite_outputs:
-            log.info("%d non-finite predictions guarded before fit %d", int(self.guard.nonfinite_outputs),
-                     self.fit_rounds)
+            log.info("%d non-finite predictions guarded before fit %d", self.guard.nonfinite_outputs, self.fit_rounds)
         self.guard.nonfinite_outputs.zero_()
         self._pending.fitted(data)
         return self
@@ -215,25 +205,20 @@ class SymbolicEnsemble(Ensemble):
         device = rng.device if rng is not None else self.device
         return torch.randint(len(self.elite_models), (batch_size,), generator=rng, device=device).to(self.device)
 
-
     # ------------------------------------------------------------------ MBRL-lib's trainer
-    def _score(self, model_in: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """Elementwise squared error, or Gaussian negative log-likelihood if probabilistic: (E, B, out)."""
-        return score(*self.forward(model_in, use_propagation=False), target)
-
     def loss(self, model_in: torch.Tensor, target: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, Dict]:
         """Mean squared error (Gaussian NLL if probabilistic) of every member on its slice of the batch."""
         checked_pair(model_in, target, self.in_size, self.out_size, self.num_members)
-        return self._score(model_in, target).mean(), {}
+        return score(*self.forward(model_in, use_propagation=False), target).mean(), {}
 
     def eval_score(self, model_in: torch.Tensor, target: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, Dict]:
         """Non-reduced squared error (Gaussian NLL if probabilistic), (E, B, out_size), as
         ``ModelTrainer.evaluate`` expects; also recorded for :meth:`set_elite`."""
         checked_pair(model_in, target, self.in_size, self.out_size, self.num_members)
         with torch.no_grad():
-            score = self._score(model_in, target)
-        self._scores.record(self._version, score)
-        return score, {}
+            scores = score(*self.forward(model_in, use_propagation=False), target)
+        self._scores.record(self._version, scores)
+        return scores, {}
 
     def set_elite(self, elite_indices: Sequence[int]):
         """Keeps ``len(elite_indices)`` elites, best first: when the model was scored by
@@ -255,7 +240,7 @@ class SymbolicEnsemble(Ensemble):
         g = self.guard
         state = ModelState(self.expressions(), list(self.elite_models), g.output_low.tolist(), g.output_high.tolist(),
                            g.output_fallback.tolist(), self.fit_rounds, self._pending.fingerprint, self.fronts,
-                           self.errors, self.noise_expressions(), None)
+                           self.errors, self.noise_expressions())
         return persistence.to_document(state, self.in_size, self.out_size)
 
     def set_extra_state(self, state: Dict[str, Any]):
@@ -296,8 +281,8 @@ class SymbolicEnsemble(Ensemble):
             raise ModelFileError(f"{path}: {e}") from e
 
     def equations(self, member: Optional[int] = None, digits: Optional[int] = None) -> List[sympy.Eq]:
-        """Per output, ``name' = ...`` (or ``reward = ...``) in the raw input variables, of ``member``
-        (the best elite by default), constants rounded to ``digits`` significant digits if given."""
+        """Per output, ``name' = ...`` (or ``reward = ...``) in the raw variables, of ``member`` (the
+        best elite by default), constants rounded to ``digits`` significant digits if given."""
         self._ensure_fitted()
         member = self.elite_models[0] if member is None else int(member)
         return self.variables.equations(self.expressions()[member], digits or 0)

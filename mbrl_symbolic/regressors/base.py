@@ -85,7 +85,7 @@ def checked_regressor(regressor: RegressorCfg, time_limit: Optional[float]) -> T
     it (None for a regressor without a ``max_time`` parameter, which its own iteration limits bound)."""
     cfg, time_boundable = check_regressor(regressor)
     if time_limit is not None and not time_boundable:
-        log.info("dynamics_model.budget.fit_time_limit=%g is not applied: %s has no max_time parameter",
+        log.warning("dynamics_model.budget.fit_time_limit=%g is not applied: %s has no max_time parameter",
                  time_limit, cfg._target_)
         time_limit = None
     return cfg, time_limit
