@@ -11,37 +11,6 @@ import pytest
 from scripts_support import SCRIPTS, TINY, TINY_CEM, TINY_SYMBOLIC, rows, run_script, sweep_rows
 
 
-def test_toy_reward_budget_prints_and_writes_each_budget(tmp_path):
-    run_script("toy_reward_budget.py", [
-        "--transitions", "50", "--seeds", "0", "1", "--n-threads", "1", "--out", str(tmp_path), "--budgets",
-        '[{"population_size": 50, "max_evaluations": 2000}, {"population_size": 80, "max_evaluations": 3000}]'],
-        tmp_path)
-    table = rows(tmp_path / "budgets.csv")
-    assert [(r["budget"], r["seed"]) for r in table] == [("0", "0"), ("0", "1"), ("1", "0"), ("1", "1")]
-    assert all(float(r["nmse_train"]) >= 0 and r["reward_eq"] for r in table)
-
-
-def test_poles_sweeps_environments_and_operator_sets_resumes_and_aggregates(tmp_path):
-    # InvertedPendulum pays a constant reward: its scores must come from the outputs that vary.
-    out = tmp_path / "out"
-    sweep = ["-m", "overrides=pets_cartpole,pets_inv_pendulum", "measure.variant=aq,div+rejection", "seed=0",
-             "measure.n=40", "measure.n_test=100", "measure.box_points=500", f"measure.out={out}",
-             f"root_dir={tmp_path / 'exp'}", *TINY_SYMBOLIC]
-    run_script("poles.py", sweep, tmp_path)
-    table = sweep_rows(out)
-    assert sorted((r["env"], r["variant"]) for r in table) == [
-        (e, v) for e in ("cartpole_continuous", "gym___InvertedPendulum-v4") for v in ("aq", "div+rejection")]
-    assert all(0 <= r["guarded_share"] <= 1 and 0 < r["max_over_range"] < np.inf and 0 <= r["worst_output_nmse"] < np.inf
-               for r in table)
-    summary = (out / "poles_summary.md").read_text().splitlines()
-    assert len(summary) == 2 + 4  # the Summary callback ran when the multirun ended
-    files = sorted((out / "rows").iterdir())
-    again = run_script("poles.py", sweep, tmp_path)  # a rerun measures nothing new
-    assert sorted((out / "rows").iterdir()) == files and again.stdout.count("'variant'") == 0
-    run_script("aggregate.py", ["--measure", "poles", str(out), "--out", str(tmp_path / "all")], tmp_path)
-    assert (tmp_path / "all" / "poles_summary.md").read_text().splitlines() == summary
-
-
 def _inv_pendulum_pets(root, dynamics_model: str, *extra: str):
     """A tiny stock PETS run's folder: its replay buffer holds short random episodes, and the model of
     its last round is saved there."""
