@@ -11,13 +11,13 @@ one per evaluation episode.
 The run of docs/results.md ("Learning curves on CartPole"; Operon's budget pinned to 2e5 as measured):
 
     .venv/bin/python scripts/learning_curve.py -m dynamics_model=symbolic,mlp seed=0,1,2 \
-        ++overrides.symbolic_max_evaluations=200000 [hydra/launcher=local]
+        ++symbolic_search.max_evaluations=200000 [hydra/launcher=local]
 
 Settings: scripts/conf/learning_curve.yaml (`measure.*`, the paper's MLP training under
 `overrides:`, and any mbrl-symbolic key); rows and the summary (`learning_curve_summary.md`,
 `learning_curve.png`) go to `measure.out` (exp/learning_curve), and a rerun skips the points
-already measured (scripts/_sweep.py; `scripts/aggregate.py --measure learning_curve
-exp/learning_curve` rewrites the summary alone).
+already measured (scripts/_sweep.py; `scripts/aggregate.py measure.script=learning_curve
+measure.folders=exp/learning_curve` rewrites the summary alone).
 """
 import logging
 import pathlib

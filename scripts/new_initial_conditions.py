@@ -24,6 +24,7 @@ import numpy as np
 
 import _common
 import _sweep
+from mbrl_symbolic.settings import Holdout
 
 
 def open_loop_r2(ens, start: np.ndarray, actions: np.ndarray, states: np.ndarray) -> float:
@@ -57,8 +58,9 @@ def measure(cfg) -> dict:
         obs, *_ = env.step(a)
         states.append(obs)
     new = open_loop_r2(model.model, start, actions, np.array(states))
-    selection = cfg.dynamics_model.selection
-    name = selection.holdout.value + (" + pool" if selection.pool else "")
+    # The fit's own settings, as the model holds them: pooling is no longer a user's key.
+    settings = model.model.settings
+    name = Holdout(settings.selection.holdout).value + (" + pool" if settings.pool else "")
     return {"system": m.system, "seed": seed, "selection": name,
             "r2_same_start": same, "r2_new_start": new, "holds_same_start": same >= m.holds,
             "holds_new_start": new >= m.holds, "train_s": round(train_s, 1)}
@@ -66,7 +68,7 @@ def measure(cfg) -> dict:
 
 def summarise(rows: List[Dict], out: pathlib.Path) -> None:
     """``new_initial_conditions_summary.md``: per system and selection (``selection.holdout``, with
-    `` + pool`` for ``selection.pool``), R^2 median [min, max] over seeds from each start, and how
+    `` + pool`` where the fit pools the members' candidates, ``FitSettings.pool``), R^2 median [min, max] over seeds from each start, and how
     many rollouts hold (R^2 >= ``measure.holds``)."""
     table, totals = [], {}
     for system in sorted({r["system"] for r in rows}):

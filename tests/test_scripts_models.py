@@ -1,8 +1,7 @@
-"""The model studies (model selection, open-loop error, noise, a reward law's inputs) at a tiny, CI-sized
-configuration."""
+"""The model studies (noise, laws beyond the data) at a tiny, CI-sized configuration."""
 import numpy as np
 
-from scripts_support import TINY, TINY_CEM, TINY_SYMBOLIC, rows, run_script, sweep_rows
+from scripts_support import TINY, TINY_CEM, TINY_SYMBOLIC, run_script, sweep_rows
 
 
 def test_noise_scores_calibration_and_runs_pets(tmp_path):
@@ -26,11 +25,12 @@ def test_noise_scores_calibration_and_runs_pets(tmp_path):
 def test_new_initial_conditions_scores_both_starts_of_each_system_and_selection(tmp_path):
     out = tmp_path / "out"
     run_script("new_initial_conditions.py", ["-m", "seed=0", "measure.system=spring,pendulum", "measure.steps=40",
-                                             "dynamics_model.selection.pool=true,false", f"measure.out={out}",
+                                             "dynamics_model.selection.holdout=shell,out_of_bag", f"measure.out={out}",
                                              f"root_dir={tmp_path / 'exp'}", *TINY_SYMBOLIC], tmp_path)
     table = sweep_rows(out)
     assert sorted((r["system"], r["selection"]) for r in table) == [
-        ("pendulum", "shell"), ("pendulum", "shell + pool"), ("spring", "shell"), ("spring", "shell + pool")]
+        ("pendulum", "out_of_bag + pool"), ("pendulum", "shell + pool"), ("spring", "out_of_bag + pool"),
+        ("spring", "shell + pool")]
     for r in table:
         assert r["r2_same_start"] <= 1 and r["r2_new_start"] <= 1
         assert r["holds_new_start"] == (r["r2_new_start"] >= 0.9)
