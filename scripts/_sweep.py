@@ -1,16 +1,19 @@
-"""Experiments as Hydra runs: each script measures one point of its grid, and a Hydra multirun
+"""Experiments as Hydra apps: each script measures one point of its grid, and a Hydra multirun
 (with the plugin's launchers: ``hydra/launcher=local``, ``slurm``, ``ray_local``) sweeps the grid.
 
 A script's config (``scripts/conf/<script>.yaml``) is the ``mbrl-symbolic`` config plus its
-``measure`` node, so a grid point is written with the overrides a user already knows::
+``measure`` node (a probe of a saved run holds only the ``measure`` node: the run's config gives the
+rest), so a grid point is written with the overrides a user already knows::
 
-    .venv/bin/python scripts/poles.py -m overrides=pets_cartpole,pets_inv_pendulum \\
-        measure.variant=aq,div seed=0,1,2 hydra/launcher=local
+    .venv/bin/python scripts/model_error.py -m dynamics_model=symbolic,mlp measure.size=20,200 \\
+        seed=0,1,2 hydra/launcher=local
 
 Each job writes its rows to ``<measure.out>/rows/<its overrides>.<hash>.json`` and skips the job when
 that file exists, so a sweep resumes where it stopped. When a run or multirun ends, the
 :class:`Summary` callback rewrites the script's summary (its ``summarise(rows, out)``) from every
-row under ``measure.out``; ``scripts/aggregate.py --measure <script> <out>`` does the same by hand.
+row under ``measure.out``; ``scripts/aggregate.py measure.script=<script> measure.folders=[<out>,...]``
+does the same by hand. Scripts that are not one grid point per job (``bench.py``, ``aggregate.py``)
+run through :func:`app` alone.
 """
 import hashlib
 import importlib
@@ -61,11 +64,21 @@ def read_rows(out: pathlib.Path) -> List[Dict[str, Any]]:
     return rows
 
 
-def main(script: str, measure: Callable[[omegaconf.DictConfig], Rows]) -> None:
-    """Runs ``measure`` as the Hydra app of ``scripts/conf/<script>.yaml``: one grid point per job."""
+def app(script: str, job: Callable[[omegaconf.DictConfig], None]) -> None:
+    """Runs ``job`` as the Hydra app of ``scripts/conf/<script>.yaml``, with torch's threads set."""
     register_resolvers()
 
     @hydra.main(version_base="1.1", config_path=CONF, config_name=script)
+    def run(cfg: omegaconf.DictConfig) -> None:
+        torch.set_num_threads(cfg.torch_num_threads)
+        job(cfg)
+
+    run()
+
+
+def main(script: str, measure: Callable[[omegaconf.DictConfig], Rows]) -> None:
+    """Runs ``measure`` as the Hydra app of ``scripts/conf/<script>.yaml``: one grid point per job."""
+
     def job(cfg: omegaconf.DictConfig) -> None:
         name = HydraConfig.get().job.override_dirname or "defaults"
         readable = re.sub(r"[^\w.,=+-]", "_", name)[:100]
@@ -73,14 +86,13 @@ def main(script: str, measure: Callable[[omegaconf.DictConfig], Rows]) -> None:
         if path.exists():
             log.info("%s is measured already (%s)", name, path)
             return
-        torch.set_num_threads(cfg.torch_num_threads)
         rows = measure(cfg)
         rows = [rows] if isinstance(rows, dict) else list(rows)
         write_atomically(path, json.dumps(rows, indent=1))  # a job that dies leaves no half row file
         for row in rows:
             print(row, flush=True)
 
-    job()
+    app(script, job)
 
 
 class Summary(Callback):

@@ -12,44 +12,39 @@ buffer once per operator set, then scores each model's one-step prediction again
 uniformly in the buffer's 5-95 % box with the cart put in a band of positions (moving towards the
 rail outside the middle band), a uniform random force, the true next state from `env.step`. The
 score is the mean squared error of each observation's change, median over the members, divided by
-the change's variance in that band. Writes `<out>/joint_limit_ends.csv`, `<out>/joint_limit.csv`
-and a summary.
+the change's variance in that band. One job per run folder (`measure.run_dir`); the rows of every job
+go to `<measure.out>/joint_limit_ends.csv`, `joint_limit.csv` and `joint_limit_summary.md`.
 
     .venv/bin/mbrl-symbolic root_dir=$PWD/exp/invpend seed=1 overrides=pets_inv_pendulum \\
         algorithm.initial_exploration_steps=200 overrides.num_steps=1000
-    .venv/bin/python scripts/joint_limit.py --run-dir exp/invpend/pets/default/gym___InvertedPendulum-v4/<date>/<time>
+    .venv/bin/python scripts/joint_limit.py \\
+        measure.run_dir=exp/invpend/pets/default/gym___InvertedPendulum-v4/<date>/<time>
+
+Settings: scripts/conf/joint_limit.yaml (`measure.*`, and any mbrl-symbolic key: the refits' config,
+`overrides=pets_inv_pendulum`); the saved model and its settings are the run's own, from
+`<measure.run_dir>/.hydra/config.yaml`.
 """
-import argparse
 import csv
 import pathlib
+from typing import Dict, List
 
+import hydra
 import numpy as np
 import omegaconf
 import torch
 
 import _common
+import _sweep
 from mbrl_symbolic.envs import make_env
-from mbrl_symbolic.fitting.round import shell_split
+from mbrl_symbolic.fitting import shell_split
 
 # The run's saved model (None), and fits with the shipped operator set as it is and with the
 # hinge operators added to it.
 SYMBOLS = {"saved": None, "default": "", "default+fmin,fmax": ",fmin,fmax"}
 BANDS = [(-0.1, 0.1), (0.8, 0.9), (0.9, 0.97), (0.97, 1.0), (0.99, 1.01)]
 OBS = ["x", "theta", "x_dot", "theta_dot"]
-FIELDS = ["symbols", "x_low", "x_high", "output", "nmse", "train_s"]
+FIELDS = ["run", "symbols", "x_low", "x_high", "output", "nmse", "train_s"]
 RAIL = 0.95  # |x| from which the cart is at the slider's end (its range is |x| <= 1)
-
-
-def parse_args() -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--run-dir", type=pathlib.Path, required=True, help="a pets_inv_pendulum run folder")
-    parser.add_argument("--symbols", nargs="*", default=list(SYMBOLS), choices=list(SYMBOLS),
-                        help="saved: the run's own model; the others: operator sets to refit with (none: only list the episode ends)")
-    parser.add_argument("--n-test", type=int, default=200, help="test transitions per band")
-    parser.add_argument("--overrides", nargs="*", default=[], help="extra Hydra overrides for every fit")
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/joint_limit"))
-    return parser.parse_args()
-
 
 def mujoco_transitions(env, box_low: np.ndarray, box_high: np.ndarray, band, n: int, rng) -> tuple:
     """``n`` (state, force) inputs with the cart in ``band`` and MuJoCo's observation changes."""
@@ -68,23 +63,26 @@ def mujoco_transitions(env, box_low: np.ndarray, box_high: np.ndarray, band, n: 
     return np.array(inputs), np.array(changes)
 
 
-def main() -> None:
-    args = parse_args()
-    torch.set_num_threads(1)
-    args.out.mkdir(parents=True, exist_ok=True)
-    stored = np.load(args.run_dir / "replay_buffer.npz")
+def measure(cfg: omegaconf.DictConfig) -> List[dict]:
+    """The run's episode ends (``end`` rows), and each model's NMSE per band and observation
+    (``nmse`` rows)."""
+    m = cfg.measure
+    unknown = set(m.symbols) - set(SYMBOLS)
+    if unknown:
+        raise SystemExit(f"measure.symbols: unknown {sorted(unknown)}; known: {list(SYMBOLS)}")
+    run_dir = pathlib.Path(hydra.utils.to_absolute_path(m.run_dir))
+    stored = np.load(run_dir / "replay_buffer.npz")
+    run_cfg = omegaconf.OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    env = make_env(run_cfg)[0]
+    saved = _common.build_model(run_cfg, env)
+    saved.load(run_dir)
 
     ends = np.flatnonzero(stored["terminated"])
-    with open(args.out / "joint_limit_ends.csv", "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["row", "x", "theta"])
-        for i in ends:
-            writer.writerow([int(i), float(stored["next_obs"][i, 0]), float(stored["next_obs"][i, 1])])
+    rows = [{"part": "end", "run": str(run_dir), "row": int(i), "x": float(stored["next_obs"][i, 0]),
+             "theta": float(stored["next_obs"][i, 1])} for i in ends]
     print(f"{len(ends)} terminal transitions; cart position there: {np.round(stored['next_obs'][ends, 0], 3)}")
-    run_cfg = omegaconf.OmegaConf.load(args.run_dir / ".hydra" / "config.yaml")
     n_random = int(run_cfg.algorithm.initial_exploration_steps)
-    cfg = _common.compose(["overrides=pets_inv_pendulum", f"seed={run_cfg.seed}", "device=cpu"])
-    random_x = _common.random_data(cfg, n_random, int(run_cfg.seed))[3].get_all().obs[:, 0]
+    random_x = _common.random_data(run_cfg, n_random, int(run_cfg.seed))[3].get_all().obs[:, 0]
     print(f"the run's {n_random} random transitions: cart position in [{random_x.min():.2f}, {random_x.max():.2f}]")
     # The rows at the rail lie at the data's edge, where the held-out shell is: no search sees
     # those. While the buffer has not wrapped (its first rows are still the random ones), its
@@ -93,7 +91,7 @@ def main() -> None:
     in_order = len(random_x) == n_random and np.allclose(x[:n_random, 0], random_x)
     for n in range(n_random, len(x) + 1, int(run_cfg.overrides.freq_train_model)) if in_order else [len(x)]:
         _, (shell_x, _) = shell_split([(x[:n], (stored["next_obs"] - stored["obs"])[:n])],
-                                      float(run_cfg.dynamics_model.selection.shell_fraction), inputs=len(OBS))
+                                      saved.model.settings.shell_fraction, inputs=len(OBS))
         print(f"{'the round on' if in_order else 'the whole buffer,'} {n} transitions: "
               f"{int((np.abs(x[:n, 0]) >= RAIL).sum())} with the cart at the rail (|x| >= {RAIL}), "
               f"{int((np.abs(shell_x[:, 0]) >= RAIL).sum())} of them in the held-out shell ({len(shell_x)} rows)")
@@ -110,41 +108,50 @@ def main() -> None:
               f"{nmse[0]:.1e} fitted on them, {nmse[1]:.1e} fitted on all {len(x)} rows")
 
     box_low, box_high = np.percentile(stored["obs"], 5, axis=0), np.percentile(stored["obs"], 95, axis=0)
-    rows, table = [], []
-    for label in args.symbols:
+    for label in m.symbols:
         if SYMBOLS[label] is None:
-            env = make_env(run_cfg)[0]
-            model, train_s = _common.build_model(run_cfg, env), float("nan")
-            model.load(args.run_dir)
+            model, train_s = saved, float("nan")
         else:
-            cfg = _common.compose(["overrides=pets_inv_pendulum", "seed=0", "device=cpu", *args.overrides])
-            cfg.dynamics_model.regressor.allowed_symbols += SYMBOLS[label]
-            env, _, _, buffer = _common.random_data(cfg, 0, 0, capacity=len(stored["obs"]))
-            buffer.load(args.run_dir)
-            model = _common.build_model(cfg, env)
-            train_s = _common.train_round(cfg, model, _common.build_trainer(cfg, model), buffer)
+            symbols = cfg.dynamics_model.regressor.allowed_symbols + SYMBOLS[label]
+            refit_cfg = _common.with_overrides(cfg, {"dynamics_model.regressor.allowed_symbols": symbols})
+            env, _, _, buffer = _common.random_data(refit_cfg, 0, int(cfg.seed), capacity=len(stored["obs"]))
+            buffer.load(run_dir)
+            model = _common.build_model(refit_cfg, env)
+            train_s = _common.train_round(refit_cfg, model, _common.build_trainer(refit_cfg, model), buffer)
         rng = np.random.default_rng(0)
         for band in BANDS:
-            inputs, changes = mujoco_transitions(env, box_low, box_high, band, args.n_test, rng)
+            inputs, changes = mujoco_transitions(env, box_low, box_high, band, m.n_test, rng)
             with torch.no_grad():
                 predicted = model.model.forward(torch.as_tensor(inputs, dtype=torch.float32),
                                                 use_propagation=False)[0].numpy()[..., :len(OBS)]
             nmse = np.median(((predicted - changes) ** 2).mean(axis=1), axis=0) / changes.var(axis=0)
             for name, value in zip(OBS, nmse):
-                rows.append({"symbols": label, "x_low": band[0], "x_high": band[1], "output": name,
-                             "nmse": float(value), "train_s": round(train_s, 1)})
-            table.append([f"`{label}`", f"[{band[0]}, {band[1]}]", *(f"{v:.1e}" for v in nmse), round(train_s, 1)])
+                rows.append({"part": "nmse", "run": str(run_dir), "symbols": label, "x_low": band[0],
+                             "x_high": band[1], "output": name, "nmse": float(value), "train_s": round(train_s, 1)})
             print(f"{label:20s} x in [{band[0]:+.2f}, {band[1]:+.2f}]: NMSE "
                   + ", ".join(f"{n} {v:.1e}" for n, v in zip(OBS, nmse)) + f" (round {train_s:.0f} s)")
+    return rows
 
-    with open(args.out / "joint_limit.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
-    header = ["symbols", "cart position", *(f"{n} NMSE" for n in OBS), "round s"]
-    (args.out / "joint_limit_summary.md").write_text(_common.markdown_table(header, table))
-    print(f"wrote {args.out}/joint_limit.csv and joint_limit_summary.md")
+
+def summarise(rows: List[Dict], out: pathlib.Path) -> None:
+    """``joint_limit_ends.csv`` (the ``end`` rows), ``joint_limit.csv`` (the ``nmse`` rows) and
+    ``joint_limit_summary.md``: per run, model and band, each observation's NMSE."""
+    for name, part, fields in (("joint_limit_ends.csv", "end", ["run", "row", "x", "theta"]),
+                               ("joint_limit.csv", "nmse", FIELDS)):
+        with open(out / name, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(_sweep.cells(rows, part=part))
+    table = []
+    scored = _sweep.cells(rows, part="nmse")
+    for run, label, band in dict.fromkeys((r["run"], r["symbols"], (r["x_low"], r["x_high"])) for r in scored):
+        cell = _sweep.cells(scored, run=run, symbols=label, x_low=band[0], x_high=band[1])
+        nmse = {r["output"]: r["nmse"] for r in cell}
+        table.append([run, f"`{label}`", f"[{band[0]}, {band[1]}]", *(f"{nmse[n]:.1e}" for n in OBS), cell[0]["train_s"]])
+    header = ["run", "symbols", "cart position", *(f"{n} NMSE" for n in OBS), "round s"]
+    (out / "joint_limit_summary.md").write_text(_common.markdown_table(header, table))
+    print(f"wrote {out}/joint_limit.csv and joint_limit_summary.md")
 
 
 if __name__ == "__main__":
-    main()
+    _sweep.main("joint_limit", measure)

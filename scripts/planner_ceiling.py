@@ -8,39 +8,35 @@ perfect model would reach under these planner settings, the yardstick for a lear
 episodes on the same settings.
 
 Needs a MuJoCo env whose observation is its full state ``[qpos, qvel]`` (InvertedPendulum-v4).
-Prints each episode's return, length, the cart's extremes and the planning time per step, and
-writes ``<out>/planner_ceiling.csv``.
+One job per seed: ``measure.episodes`` episodes from ``env.reset(seed=seed + episode)``. Prints
+each episode's return, length, the cart's extremes and the planning time per step; the rows of
+every job go to ``<measure.out>/planner_ceiling.csv`` and ``planner_ceiling_summary.md``.
 
-    .venv/bin/python scripts/planner_ceiling.py --episodes 3 --seed 0
+    .venv/bin/python scripts/planner_ceiling.py -m seed=0 measure.episodes=3
+
+Settings: scripts/conf/planner_ceiling.yaml (``measure.*``, and any mbrl-symbolic key: the env and
+its planner settings, ``overrides=pets_inv_pendulum`` by default); a rerun skips the seeds already
+measured (scripts/_sweep.py).
 """
-import argparse
 import csv
 import pathlib
 import time
+from typing import Dict, List
 
 import hydra
 import mujoco
 import mujoco.rollout
 import numpy as np
+import omegaconf
 import torch
 
 import mbrl.env.reward_fns
 import mbrl.planning
 
 import _common
+import _sweep
 
 FIELDS = ["seed", "episode", "return", "steps", "terminated", "x_min", "x_max", "plan_s_per_step"]
-
-
-def parse_args() -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--overrides", nargs="*", default=["overrides=pets_inv_pendulum"],
-                        help="Hydra overrides of the mbrl-symbolic config: the env and its planner settings")
-    parser.add_argument("--episodes", type=int, default=3)
-    parser.add_argument("--max-steps", type=int, default=None, help="cut each episode after this many steps")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/planner_ceiling"))
-    return parser.parse_args()
 
 
 def simulator_objective(env, term_fn, reward_fn):
@@ -77,12 +73,10 @@ def simulator_objective(env, term_fn, reward_fn):
     return evaluate
 
 
-def main() -> None:
-    args = parse_args()
-    torch.set_num_threads(1)
-    args.out.mkdir(parents=True, exist_ok=True)
-    cfg = _common.compose([*args.overrides, f"seed={args.seed}", "device=cpu"])
-    env, term_fn, reward_fn, _ = _common.random_data(cfg, 0, args.seed)
+def measure(cfg: omegaconf.DictConfig) -> List[dict]:
+    """``measure.episodes`` episodes of the stock agent planning on the simulator: a row per episode."""
+    m, seed = cfg.measure, int(cfg.seed)
+    env, term_fn, reward_fn, _ = _common.random_data(cfg, 0, seed)
     # A config that learns its reward has none: take MBRL-lib's known one of the same name.
     reward_fn = reward_fn or getattr(mbrl.env.reward_fns, cfg.overrides.term_fn, None)
     if reward_fn is None:
@@ -96,21 +90,32 @@ def main() -> None:
     optimizer = cfg.action_optimizer
     print(f"planner: horizon {cfg.overrides.planning_horizon}, CEM population {optimizer.population_size}, "
           f"{optimizer.num_iterations} iterations")
-
     rows = []
-    for episode in range(args.episodes):
+    for episode in range(m.episodes):
         start = time.perf_counter()
-        xs, rewards, terminated = _common.run_episode(env, agent, args.seed + episode, args.max_steps, report_every=50)
-        rows.append({"seed": args.seed, "episode": episode, "return": sum(rewards), "steps": len(rewards),
+        xs, rewards, terminated = _common.run_episode(env, agent, seed + episode, m.max_steps, report_every=50)
+        rows.append({"seed": seed, "episode": episode, "return": sum(rewards), "steps": len(rewards),
                      "terminated": terminated, "x_min": min(xs), "x_max": max(xs),
                      "plan_s_per_step": round((time.perf_counter() - start) / len(rewards), 3)})
         print(rows[-1], flush=True)
-    with open(args.out / "planner_ceiling.csv", "w", newline="") as f:
+    return rows
+
+
+def summarise(rows: List[Dict], out: pathlib.Path) -> None:
+    """``planner_ceiling.csv`` (every episode) and ``planner_ceiling_summary.md``: the returns and
+    lengths, median [min, max] over the episodes of all seeds, and how many ended by termination."""
+    with open(out / "planner_ceiling.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=FIELDS)
         writer.writeheader()
         writer.writerows(rows)
-    print(f"wrote {args.out / 'planner_ceiling.csv'}")
+    text = _common.markdown_table(
+        ["episodes", "return", "steps", "ended by termination", "planning s per step"],
+        [[len(rows), _common.median_range([r["return"] for r in rows], "{:.1f}"),
+          _common.median_range([r["steps"] for r in rows], "{:.0f}"), sum(r["terminated"] for r in rows),
+          _common.median_range([r["plan_s_per_step"] for r in rows], "{:.3f}")]])
+    (out / "planner_ceiling_summary.md").write_text(text)
+    print(text + f"wrote {out / 'planner_ceiling.csv'}")
 
 
 if __name__ == "__main__":
-    main()
+    _sweep.main("planner_ceiling", measure)

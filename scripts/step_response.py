@@ -3,40 +3,41 @@
 Input: the run folder of a stock PETS run (`mbrl-symbolic ...`; `pets.train` saves the model there at
 every training round) of the symbolic model or of MBRL-lib's MLP ensemble (`dynamics_model=gaussian_mlp_ensemble`),
 so the two models' beliefs can be set side by side. From the env's reset state, each elite of the saved model is rolled out
-open-loop under a constant action for `--steps` steps (each member from its own predicted state,
+open-loop under a constant action for `measure.steps` steps
+(each member from its own predicted state,
 rewards counted until it predicts termination, as MBRL-lib's `ModelEnv` counts them), and the env
 itself runs under the same action. The actions: zero, the action box's high and low corners, and
 each action dimension alone at its bound. A model the planner can exploit shows here as a return it
 predicts but the env does not give, or a termination it does not foresee.
 
-Writes `<out>/step_response.csv` (per action, source and step: the observation, the reward, whether
-still running) and `<out>/step_response_summary.md` (per action: steps run and return, the env's and
+One job per run folder (`measure.run_dir`); the rows of every job go to `<measure.out>/step_response.csv`
+(per run, action, source and step: the observation, the reward, whether still running) and
+`<measure.out>/step_response_summary.md` (per run and action: steps run and return, the env's and
 the elites'; and the observation furthest from the env's at the env's last step, in standard deviations
 of that observation in the run's replay buffer).
 
-    .venv/bin/python scripts/step_response.py --run-dir exp/hop/pets/default/gym___Hopper-v4/<date>/<time>
+    .venv/bin/python scripts/step_response.py measure.run_dir=exp/hop/pets/default/gym___Hopper-v4/<date>/<time>
+
+Settings: scripts/conf/step_response.yaml (`measure.*`; the model, its env and its settings are the
+run's own, from `<measure.run_dir>/.hydra/config.yaml`).
 """
-import argparse
 import csv
 import pathlib
 from typing import Dict, List
 
+import hydra
 import numpy as np
 import omegaconf
 import torch
 
 import _common
+import _sweep
 from mbrl_symbolic.envs import make_env
 
-
-def parse_args() -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--run-dir", type=pathlib.Path, required=True,
-                        help="a PETS run folder (with .hydra/config.yaml, the model file and replay_buffer.npz)")
-    parser.add_argument("--steps", type=int, default=None, help="steps per rollout (default: the run's planning horizon)")
-    parser.add_argument("--seed", type=int, default=0, help="seeds the env's reset state")
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("exp/step_response"))
-    return parser.parse_args()
+# The summary's columns: an ``action`` row's fields, with their headers.
+SUMMARY = {"action": "action", "env_steps": "env: steps", "env_return": "env: return", "elite_steps": "elites: steps",
+           "elite_return": "elites: return, median [range]",
+           "furthest": "furthest observation at the env's last step"}
 
 
 def constant_actions(space) -> Dict[str, np.ndarray]:
@@ -101,47 +102,59 @@ def model_response(model, term_fn, reward_fn, start: np.ndarray, action: np.ndar
     return np.stack(states, axis=1), np.stack(rewards, axis=1), ran
 
 
-def main() -> None:
-    args = parse_args()
-    torch.set_num_threads(1)
-    args.out.mkdir(parents=True, exist_ok=True)
-    cfg = omegaconf.OmegaConf.load(args.run_dir / ".hydra" / "config.yaml")
-    steps = args.steps or int(cfg.overrides.planning_horizon)
-    env, term_fn, reward_fn = make_env(cfg)
-    model = _common.build_model(cfg, env)
-    model.load(args.run_dir)  # the wrapper's: the MLP's input normaliser too
-    scale = np.load(args.run_dir / "replay_buffer.npz")["obs"].std(axis=0).clip(1e-12)
+def measure(cfg: omegaconf.DictConfig) -> List[dict]:
+    """The run's elites and the env under each constant action: a ``step`` row per action, source
+    and step, and an ``action`` row per action for the summary."""
+    m = cfg.measure
+    run_dir = pathlib.Path(hydra.utils.to_absolute_path(m.run_dir))
+    run_cfg = omegaconf.OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    steps = m.steps or int(run_cfg.overrides.planning_horizon)
+    env, term_fn, reward_fn = make_env(run_cfg)
+    model = _common.build_model(run_cfg, env)
+    model.load(run_dir)  # the wrapper's: the MLP's input normaliser too
+    scale = np.load(run_dir / "replay_buffer.npz")["obs"].std(axis=0).clip(1e-12)
     names = [f"obs_{d}" for d in range(scale.shape[0])]
     members = _elites(model.model)
 
-    rows, table = [], []
+    rows = []
     for label, action in constant_actions(env.action_space).items():
-        env_states, env_rewards = env_response(env, action, steps, args.seed)
+        env_states, env_rewards = env_response(env, action, steps, m.seed)
         states, rewards, ran = model_response(model, term_fn, reward_fn, env_states[0], action, steps)
+        common = {"part": "step", "run": str(run_dir), "action": label}
         for t, state in enumerate(env_states):
-            rows.append([label, "env", t, *state, env_rewards[t - 1] if t else "", True])
-        for i, m in enumerate(members):
+            rows.append({**common, "source": "env", "step": t, **dict(zip(names, map(float, state))),
+                         "reward": float(env_rewards[t - 1]) if t else "", "running": True})
+        for i, member in enumerate(members):
             for t in range(steps + 1):
-                rows.append([label, f"member {m}", t, *states[i, t], rewards[i, t - 1] if t else "", t <= ran[i]])
+                rows.append({**common, "source": f"member {member}", "step": t,
+                             **dict(zip(names, map(float, states[i, t]))),
+                             "reward": float(rewards[i, t - 1]) if t else "", "running": bool(t <= ran[i])})
         last = len(env_rewards)
         gap = np.abs(np.median(states[:, last], axis=0) - env_states[last]) / scale
         worst = int(np.argmax(gap))
         returns = rewards.sum(axis=1)
-        table.append([label, last, f"{env_rewards.sum():.2f}", " ".join(str(int(r)) for r in ran),
-                      f"{np.median(returns):.2f} [{returns.min():.2f}, {returns.max():.2f}]",
-                      f"{names[worst]}: {env_states[last, worst]:.3g} against {states[:, last, worst].min():.3g} "
-                      f"to {states[:, last, worst].max():.3g} ({gap[worst]:.1f} sd)"])
-        print(" | ".join(str(c) for c in table[-1]))
+        rows.append({"part": "action", "run": str(run_dir), "action": label, "elites": members, "env_steps": last,
+                     "env_return": f"{env_rewards.sum():.2f}", "elite_steps": " ".join(str(int(r)) for r in ran),
+                     "elite_return": f"{np.median(returns):.2f} [{returns.min():.2f}, {returns.max():.2f}]",
+                     "furthest": f"{names[worst]}: {env_states[last, worst]:.3g} against "
+                                 f"{states[:, last, worst].min():.3g} to {states[:, last, worst].max():.3g} "
+                                 f"({gap[worst]:.1f} sd)"})
+        print(" | ".join(str(rows[-1][k]) for k in SUMMARY), flush=True)
+    return rows
 
-    with open(args.out / "step_response.csv", "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["action", "source", "step", *names, "reward", "running"])
-        writer.writerows(rows)
-    header = ["action", "env: steps", "env: return", f"elites {members}: steps", "elites: return, median [range]",
-              "furthest observation at the env's last step"]
-    (args.out / "step_response_summary.md").write_text(_common.markdown_table(header, table))
-    print(f"wrote {args.out}/step_response.csv and step_response_summary.md")
+
+def summarise(rows: List[Dict], out: pathlib.Path) -> None:
+    """``step_response.csv`` (every ``step`` row) and ``step_response_summary.md`` (per run and action)."""
+    steps = _sweep.cells(rows, part="step")
+    fields = ["run", "action", "source", "step", *[k for k in steps[0] if k.startswith("obs_")], "reward", "running"]
+    with open(out / "step_response.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(steps)
+    table = [[r["run"], r["elites"], *(r[k] for k in SUMMARY)] for r in _sweep.cells(rows, part="action")]
+    (out / "step_response_summary.md").write_text(_common.markdown_table(["run", "elites", *SUMMARY.values()], table))
+    print(f"wrote {out}/step_response.csv and step_response_summary.md")
 
 
 if __name__ == "__main__":
-    main()
+    _sweep.main("step_response", measure)

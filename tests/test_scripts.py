@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from scripts_support import SCRIPTS, TINY, TINY_CEM, TINY_SYMBOLIC, rows, run_script, sweep_rows
+from scripts_support import SCRIPTS, TINY, TINY_CEM, rows, run_script
 
 
 def _inv_pendulum_pets(root, dynamics_model: str, *extra: str):
@@ -35,8 +35,8 @@ def inv_pendulum_mlp_run(tmp_path_factory):
 
 
 def test_joint_limit_lists_episode_ends_and_scores_the_saved_model_and_both_operator_sets(tmp_path, inv_pendulum_run):
-    run_script("joint_limit.py", ["--run-dir", str(inv_pendulum_run), "--n-test", "20", "--out", str(tmp_path / "out"),
-                                  "--overrides", *TINY], tmp_path)
+    run_script("joint_limit.py", [f"measure.run_dir={inv_pendulum_run}", "measure.n_test=20",
+                                  f"measure.out={tmp_path / 'out'}", f"root_dir={tmp_path / 'exp'}", *TINY], tmp_path)
     ends = rows(tmp_path / "out" / "joint_limit_ends.csv")
     assert ends and all(abs(float(r["theta"])) > 0.2 for r in ends)  # random episodes end by the pole's angle
     table = rows(tmp_path / "out" / "joint_limit.csv")
@@ -46,9 +46,10 @@ def test_joint_limit_lists_episode_ends_and_scores_the_saved_model_and_both_oper
 
 
 def test_undescribed_rows_scores_a_saved_runs_laws_on_its_buffer(tmp_path, inv_pendulum_run):
-    out = run_script("undescribed_rows.py", ["--run-dir", str(inv_pendulum_run), "--out", str(tmp_path / "out")],
-                     tmp_path).stdout
-    table = rows(tmp_path / "out" / "undescribed_rows.csv")
+    out = run_script("undescribed_rows.py", [f"measure.run_dir={inv_pendulum_run}", f"measure.out={tmp_path / 'out'}",
+                                             f"root_dir={tmp_path / 'exp'}"], tmp_path).stdout
+    table = tmp_path / "out" / "undescribed_rows.csv"  # written when some law leaves rows undescribed
+    table = rows(table) if table.exists() else []
     named = sorted({r["output"] for r in table})
     assert named or "every law describes the" in out
     for name in named:  # one row per input, each range inside the buffer's
@@ -61,8 +62,9 @@ def test_undescribed_rows_scores_a_saved_runs_laws_on_its_buffer(tmp_path, inv_p
 
 
 def test_planner_ceiling_plans_on_the_simulator_with_the_stock_agent(tmp_path):
-    run_script("planner_ceiling.py", ["--episodes", "2", "--max-steps", "15", "--out", str(tmp_path), "--overrides",
-                                      "overrides=pets_inv_pendulum", "overrides.planning_horizon=5", *TINY_CEM], tmp_path)
+    run_script("planner_ceiling.py", ["seed=0", "measure.episodes=2", "measure.max_steps=15", f"measure.out={tmp_path}",
+                                      f"root_dir={tmp_path / 'exp'}", "overrides=pets_inv_pendulum",
+                                      "overrides.planning_horizon=5", *TINY_CEM], tmp_path)
     table = rows(tmp_path / "planner_ceiling.csv")
     assert [r["episode"] for r in table] == ["0", "1"]
     for r in table:
@@ -101,7 +103,8 @@ print("ends", sum(float(t) < 30 for t in totals))
 @pytest.mark.parametrize("run", ["inv_pendulum_run", "inv_pendulum_mlp_run"])
 def test_step_response_rolls_each_elite_and_the_env_from_the_same_state(tmp_path, run, request):
     run_dir = request.getfixturevalue(run)
-    run_script("step_response.py", ["--run-dir", str(run_dir), "--steps", "30", "--out", str(tmp_path)], tmp_path)
+    run_script("step_response.py", [f"measure.run_dir={run_dir}", "measure.steps=30", f"measure.out={tmp_path}",
+                                    f"root_dir={tmp_path / 'exp'}"], tmp_path)
     table = rows(tmp_path / "step_response.csv")
     # One action dimension: zero and its two bounds; no action twice.
     assert sorted({r["action"] for r in table}) == ["all high", "all low", "zero"]
@@ -137,7 +140,7 @@ def test_joblib_sweep_then_aggregate(tmp_path):
     sweep = {p.parent.parent for p in tmp_path.rglob("results.csv")}
     assert len(sweep) == 1
     sweep_dir = sweep.pop()
-    run_script("aggregate.py", [str(sweep_dir), "--threshold", "6"], tmp_path)
+    run_script("aggregate.py", [f"measure.folders={sweep_dir}", "measure.threshold=6"], tmp_path)
     summary = rows(sweep_dir / "sweep_summary.csv")
     assert [r["group"] for r in summary] == ["dynamics_model=mlp", "dynamics_model=symbolic"]
     assert all(r["seeds"] == "2" for r in summary)
