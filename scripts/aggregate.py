@@ -1,21 +1,23 @@
 """One table and one plot from Hydra sweep folders of stock PETS runs (`mbrl-symbolic -m ...`).
 
-Finds every `results.csv` under the sweep folders, reads each job's overrides from its
-`.hydra/overrides.yaml`, and groups jobs by the overrides that differ between jobs, `seed` aside.
+Finds every `results.csv` under the folders of `measure.folders`, reads each job's overrides from
+its `.hydra/overrides.yaml`, and groups jobs by the overrides that differ between jobs, `seed` aside.
 Per job: episodes, env steps, first and best episode reward, and the env step at whose end an
-episode first reached `--threshold`; per group: those over seeds. Writes `<out>/sweep_jobs.csv`,
+episode first reached `measure.threshold`; per group: those over seeds. Writes `<out>/sweep_jobs.csv`,
 `<out>/sweep_summary.csv`, `<out>/sweep_summary.md` and `<out>/sweep.png` (episode reward against
 env steps, one colour per group, one line per seed).
 
-    .venv/bin/python scripts/aggregate.py exp/pets/default/cartpole_continuous/2026.12.13/101500 [more folders]
+    .venv/bin/python scripts/aggregate.py measure.folders=exp/pets/default/cartpole_continuous/2026.12.13/101500
 
-With `--measure <script>`, the folders are instead the `measure.out` folders of a Hydra-run
+With `measure.script=<script>`, the folders are instead the `measure.out` folders of a Hydra-run
 experiment script (scripts/_sweep.py), and their rows, joined, go through that script's own
 summary (what its Summary callback writes when a multirun ends):
 
-    .venv/bin/python scripts/aggregate.py --measure poles exp/poles [more folders] --out exp/poles_all
+    .venv/bin/python scripts/aggregate.py measure.script=model_error \
+        measure.folders=[exp/model_error,exp/model_error_more] measure.out=exp/model_error_all
+
+Settings: scripts/conf/aggregate.yaml (`measure.*`); it writes no run folder of its own.
 """
-import argparse
 import csv
 import importlib
 import math
@@ -23,6 +25,8 @@ import pathlib
 import statistics
 from typing import Dict, List
 
+import hydra
+import omegaconf
 import yaml
 
 import _common
@@ -30,17 +34,6 @@ import _sweep
 
 JOB_FIELDS = ["group", "seed", "episodes", "env_steps", "first_reward", "best_reward", "last_reward",
               "first_solved_step", "dir"]
-
-
-def parse_args() -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("sweep_dirs", type=pathlib.Path, nargs="+",
-                        help="one or more Hydra multirun folders (each holds 0/, 1/, ...); their jobs form one table")
-    parser.add_argument("--threshold", type=float, default=200.0, help="episode reward that counts as solved")
-    parser.add_argument("--out", type=pathlib.Path, default=None, help="defaults to the first sweep folder")
-    parser.add_argument("--measure", default=None,
-                        help="an experiment script's name (e.g. poles): summarise the rows of its measure.out folders")
-    return parser.parse_args()
 
 
 def read_jobs(sweep_dirs: List[pathlib.Path], threshold: float) -> List[Dict]:
@@ -115,18 +108,21 @@ def plot(jobs: List[Dict], threshold: float, png: pathlib.Path) -> None:
     fig.savefig(png)
 
 
-def main() -> None:
-    args = parse_args()
-    out = args.out or args.sweep_dirs[0]
-    if args.measure:
-        rows = [row for folder in args.sweep_dirs for row in _sweep.read_rows(folder)]
+def main(cfg: omegaconf.DictConfig) -> None:
+    m = cfg.measure
+    # One folder as a plain value, several as a list.
+    folders = [m.folders] if isinstance(m.folders, str) else list(m.folders)
+    folders = [pathlib.Path(hydra.utils.to_absolute_path(str(f))) for f in folders]
+    out = pathlib.Path(hydra.utils.to_absolute_path(m.out)) if m.out else folders[0]
+    if m.script:
+        rows = [row for folder in folders for row in _sweep.read_rows(folder)]
         if not rows:
-            raise SystemExit(f"no rows under {', '.join(map(str, args.sweep_dirs))}/rows: pass the measure.out folders "
-                             f"of `{args.measure}.py -m ...` runs.")
+            raise SystemExit(f"no rows under {', '.join(map(str, folders))}/rows: pass the measure.out folders "
+                             f"of `{m.script}.py -m ...` runs.")
         out.mkdir(parents=True, exist_ok=True)
-        importlib.import_module(args.measure).summarise(rows, out)
+        importlib.import_module(m.script).summarise(rows, out)
         return
-    jobs = read_jobs(args.sweep_dirs, args.threshold)
+    jobs = read_jobs(folders, m.threshold)
     shared = group_jobs(jobs)
     summary = summarise(jobs)
     out.mkdir(parents=True, exist_ok=True)
@@ -149,9 +145,9 @@ def main() -> None:
          "median env step of the first solved episode"], table)
     (out / "sweep_summary.md").write_text(text)
     print(text)
-    plot(jobs, args.threshold, out / "sweep.png")
+    plot(jobs, m.threshold, out / "sweep.png")
     print(f"wrote {out / 'sweep_summary.csv'} and {out / 'sweep.png'}")
 
 
 if __name__ == "__main__":
-    main()
+    _sweep.app("aggregate", main)

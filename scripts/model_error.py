@@ -20,8 +20,8 @@ and `measure.label=mlp_val0 overrides.validation_ratio=0`):
 Settings: scripts/conf/model_error.yaml (`measure.*`, the MLP training of the paper under
 `overrides:`, and any mbrl-symbolic key); rows, the summary (`model_error_summary.md`,
 `model_error.png`) and the evaluation set go to `measure.out` (exp/model_error), and a rerun skips
-the points already measured (scripts/_sweep.py; `scripts/aggregate.py --measure model_error
-exp/model_error` rewrites the summary alone).
+the points already measured (scripts/_sweep.py; `scripts/aggregate.py measure.script=model_error
+measure.folders=exp/model_error` rewrites the summary alone).
 """
 import hashlib
 import json

@@ -18,8 +18,8 @@ The run of docs/results.md section 4:
 
 Settings: scripts/conf/toy_mdp.yaml (`measure.*`, and any mbrl-symbolic key); rows, curves and the
 summary (`toy_mdp_summary.md`, `toy_mdp.png`) go to `measure.out` (exp/toy_mdp), and a rerun skips
-the points already measured (scripts/_sweep.py; `scripts/aggregate.py --measure toy_mdp
-exp/toy_mdp` rewrites the summary alone).
+the points already measured (scripts/_sweep.py; `scripts/aggregate.py measure.script=toy_mdp
+measure.folders=exp/toy_mdp` rewrites the summary alone).
 """
 import json
 import pathlib

@@ -6,7 +6,7 @@ import sys
 from scripts_support import SCRIPTS, TINY, TINY_CEM, run_script, sweep_rows
 
 
-def test_model_error_writes_rows_per_model_size_seed_and_resumes(tmp_path):
+def test_model_error_writes_rows_per_model_size_seed_resumes_and_aggregates(tmp_path):
     out = tmp_path / "out"
     grid = ["measure.size=10,25", "seed=0", "measure.eval_size=300", f"measure.out={out}",
             f"root_dir={tmp_path / 'exp'}"]
@@ -31,6 +31,10 @@ def test_model_error_writes_rows_per_model_size_seed_and_resumes(tmp_path):
         again = run_script("model_error.py", args, tmp_path)  # everything done: nothing is refitted or added
         assert sorted((out / "rows").iterdir()) == files and again.stdout.count("'mse'") == 0
     assert len(sweep_rows(out)) == 6
+    summary = (out / "model_error_summary.md").read_text()
+    run_script("aggregate.py", ["measure.script=model_error", f"measure.folders=[{out}]", f"measure.out={tmp_path / 'all'}"],
+               tmp_path)
+    assert (tmp_path / "all" / "model_error_summary.md").read_text() == summary
 
 
 def test_a_script_refuses_a_config_the_cli_refuses(tmp_path):
