@@ -228,14 +228,3 @@ def read_rows(path: pathlib.Path) -> List[Dict[str, str]]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
 
-
-def append_rows(path: pathlib.Path, rows: Iterable[Dict[str, object]], fields: Sequence[str]) -> None:
-    """Appends ``rows`` to the CSV at ``path`` (header written once), so runs can resume."""
-    rows = list(rows)
-    new = not path.exists()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(fields))
-        if new:
-            writer.writeheader()
-        writer.writerows(rows)
