@@ -2,11 +2,10 @@
 
 Input: the run folder of a stock PETS run (`mbrl-symbolic ...`; `pets.train` saves the model there at
 every training round) of the symbolic model or of MBRL-lib's MLP ensemble (`dynamics_model=gaussian_mlp_ensemble`),
-so the two models' beliefs can be set side by side. From the env's reset state, each elite of the saved model is rolled out
-open-loop under a constant action for `measure.steps` steps
-(each member from its own predicted state,
-rewards counted until it predicts termination, as MBRL-lib's `ModelEnv` counts them), and the env
-itself runs under the same action. The actions: zero, the action box's high and low corners, and
+so the two models' beliefs can be set side by side. From the env's reset state, each elite of the
+saved model is rolled out open-loop under a constant action for `measure.steps` steps (each member
+from its own predicted state, rewards counted until it predicts termination, as MBRL-lib's
+`ModelEnv` counts them), and the env itself runs under the same action. The actions: zero, the action box's high and low corners, and
 each action dimension alone at its bound. A model the planner can exploit shows here as a return it
 predicts but the env does not give, or a termination it does not foresee.
 
