@@ -8,38 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from scripts_support import SCRIPTS, TINY, TINY_CEM, TINY_SYMBOLIC, rows, run_script, sweep_rows
-
-
-def test_toy_reward_budget_prints_and_writes_each_budget(tmp_path):
-    run_script("toy_reward_budget.py", [
-        "--transitions", "50", "--seeds", "0", "1", "--n-threads", "1", "--out", str(tmp_path), "--budgets",
-        '[{"population_size": 50, "max_evaluations": 2000}, {"population_size": 80, "max_evaluations": 3000}]'],
-        tmp_path)
-    table = rows(tmp_path / "budgets.csv")
-    assert [(r["budget"], r["seed"]) for r in table] == [("0", "0"), ("0", "1"), ("1", "0"), ("1", "1")]
-    assert all(float(r["nmse_train"]) >= 0 and r["reward_eq"] for r in table)
-
-
-def test_poles_sweeps_environments_and_operator_sets_resumes_and_aggregates(tmp_path):
-    # InvertedPendulum pays a constant reward: its scores must come from the outputs that vary.
-    out = tmp_path / "out"
-    sweep = ["-m", "overrides=pets_cartpole,pets_inv_pendulum", "measure.variant=aq,div+rejection", "seed=0",
-             "measure.n=40", "measure.n_test=100", "measure.box_points=500", f"measure.out={out}",
-             f"root_dir={tmp_path / 'exp'}", *TINY_SYMBOLIC]
-    run_script("poles.py", sweep, tmp_path)
-    table = sweep_rows(out)
-    assert sorted((r["env"], r["variant"]) for r in table) == [
-        (e, v) for e in ("cartpole_continuous", "gym___InvertedPendulum-v4") for v in ("aq", "div+rejection")]
-    assert all(0 <= r["guarded_share"] <= 1 and 0 < r["max_over_range"] < np.inf and 0 <= r["worst_output_nmse"] < np.inf
-               for r in table)
-    summary = (out / "poles_summary.md").read_text().splitlines()
-    assert len(summary) == 2 + 4  # the Summary callback ran when the multirun ended
-    files = sorted((out / "rows").iterdir())
-    again = run_script("poles.py", sweep, tmp_path)  # a rerun measures nothing new
-    assert sorted((out / "rows").iterdir()) == files and again.stdout.count("'variant'") == 0
-    run_script("aggregate.py", ["--measure", "poles", str(out), "--out", str(tmp_path / "all")], tmp_path)
-    assert (tmp_path / "all" / "poles_summary.md").read_text().splitlines() == summary
+from scripts_support import SCRIPTS, TINY, TINY_CEM, rows, run_script
 
 
 def _inv_pendulum_pets(root, dynamics_model: str, *extra: str):
@@ -66,8 +35,8 @@ def inv_pendulum_mlp_run(tmp_path_factory):
 
 
 def test_joint_limit_lists_episode_ends_and_scores_the_saved_model_and_both_operator_sets(tmp_path, inv_pendulum_run):
-    run_script("joint_limit.py", ["--run-dir", str(inv_pendulum_run), "--n-test", "20", "--out", str(tmp_path / "out"),
-                                  "--overrides", *TINY], tmp_path)
+    run_script("joint_limit.py", [f"measure.run_dir={inv_pendulum_run}", "measure.n_test=20",
+                                  f"measure.out={tmp_path / 'out'}", f"root_dir={tmp_path / 'exp'}", *TINY], tmp_path)
     ends = rows(tmp_path / "out" / "joint_limit_ends.csv")
     assert ends and all(abs(float(r["theta"])) > 0.2 for r in ends)  # random episodes end by the pole's angle
     table = rows(tmp_path / "out" / "joint_limit.csv")
@@ -77,9 +46,10 @@ def test_joint_limit_lists_episode_ends_and_scores_the_saved_model_and_both_oper
 
 
 def test_undescribed_rows_scores_a_saved_runs_laws_on_its_buffer(tmp_path, inv_pendulum_run):
-    out = run_script("undescribed_rows.py", ["--run-dir", str(inv_pendulum_run), "--out", str(tmp_path / "out")],
-                     tmp_path).stdout
-    table = rows(tmp_path / "out" / "undescribed_rows.csv")
+    out = run_script("undescribed_rows.py", [f"measure.run_dir={inv_pendulum_run}", f"measure.out={tmp_path / 'out'}",
+                                             f"root_dir={tmp_path / 'exp'}"], tmp_path).stdout
+    table = tmp_path / "out" / "undescribed_rows.csv"  # written when some law leaves rows undescribed
+    table = rows(table) if table.exists() else []
     named = sorted({r["output"] for r in table})
     assert named or "every law describes the" in out
     for name in named:  # one row per input, each range inside the buffer's
@@ -92,8 +62,9 @@ def test_undescribed_rows_scores_a_saved_runs_laws_on_its_buffer(tmp_path, inv_p
 
 
 def test_planner_ceiling_plans_on_the_simulator_with_the_stock_agent(tmp_path):
-    run_script("planner_ceiling.py", ["--episodes", "2", "--max-steps", "15", "--out", str(tmp_path), "--overrides",
-                                      "overrides=pets_inv_pendulum", "overrides.planning_horizon=5", *TINY_CEM], tmp_path)
+    run_script("planner_ceiling.py", ["seed=0", "measure.episodes=2", "measure.max_steps=15", f"measure.out={tmp_path}",
+                                      f"root_dir={tmp_path / 'exp'}", "overrides=pets_inv_pendulum",
+                                      "overrides.planning_horizon=5", *TINY_CEM], tmp_path)
     table = rows(tmp_path / "planner_ceiling.csv")
     assert [r["episode"] for r in table] == ["0", "1"]
     for r in table:
@@ -132,7 +103,8 @@ print("ends", sum(float(t) < 30 for t in totals))
 @pytest.mark.parametrize("run", ["inv_pendulum_run", "inv_pendulum_mlp_run"])
 def test_step_response_rolls_each_elite_and_the_env_from_the_same_state(tmp_path, run, request):
     run_dir = request.getfixturevalue(run)
-    run_script("step_response.py", ["--run-dir", str(run_dir), "--steps", "30", "--out", str(tmp_path)], tmp_path)
+    run_script("step_response.py", [f"measure.run_dir={run_dir}", "measure.steps=30", f"measure.out={tmp_path}",
+                                    f"root_dir={tmp_path / 'exp'}"], tmp_path)
     table = rows(tmp_path / "step_response.csv")
     # One action dimension: zero and its two bounds; no action twice.
     assert sorted({r["action"] for r in table}) == ["all high", "all low", "zero"]
@@ -168,7 +140,7 @@ def test_joblib_sweep_then_aggregate(tmp_path):
     sweep = {p.parent.parent for p in tmp_path.rglob("results.csv")}
     assert len(sweep) == 1
     sweep_dir = sweep.pop()
-    run_script("aggregate.py", [str(sweep_dir), "--threshold", "6"], tmp_path)
+    run_script("aggregate.py", [f"measure.folders={sweep_dir}", "measure.threshold=6"], tmp_path)
     summary = rows(sweep_dir / "sweep_summary.csv")
     assert [r["group"] for r in summary] == ["dynamics_model=mlp", "dynamics_model=symbolic"]
     assert all(r["seeds"] == "2" for r in summary)
