@@ -4,7 +4,7 @@ import json
 import math
 import pathlib
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List
 
 from mbrl_symbolic.atomic import atomic_write
 from mbrl_symbolic.expression import Expression, ExpressionError

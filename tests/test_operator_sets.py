@@ -9,7 +9,7 @@ from conftest import TINY_OPERON
 from mbrl_symbolic import ConfigError, SymbolicEnsemble
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round, undescribed_fraction
-from mbrl_symbolic.settings import BudgetConfig, NoiseConfig, ReuseConfig, SelectionConfig
+from mbrl_symbolic.settings import SelectionConfig
 
 HINGES = {"fmin", "fmax"}
 SMOOTH = "add,sub,mul,aq,constant,variable,sin,cos"

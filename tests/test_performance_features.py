@@ -108,7 +108,8 @@ def test_gradients_flow_through_the_traced_graphs(fitted):
 
 
 def test_bench_tiny_writes_every_part(tmp_path):
-    out = subprocess.run([sys.executable, str(BENCH), "--tiny", "--out-dir", str(tmp_path)], cwd=tmp_path,
+    out = subprocess.run([sys.executable, str(BENCH), "measure.tiny=true", f"measure.out={tmp_path}",
+                          f"root_dir={tmp_path / 'exp'}"], cwd=tmp_path,
                          capture_output=True, text=True, timeout=300, env=dict(os.environ, HYDRA_FULL_ERROR="1"))
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     data = json.loads((tmp_path / "bench.json").read_text())

@@ -13,7 +13,7 @@ from conftest import TINY_OPERON, toy_transitions
 from mbrl_symbolic import SymbolicEnsemble
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings, canonical_rows, compose_reward, fit_round, next_state_rows, values
-from mbrl_symbolic.settings import BudgetConfig, NoiseConfig, ReuseConfig, SelectionConfig
+from mbrl_symbolic.settings import ReuseConfig
 from mbrl_symbolic.parsing import parse
 from test_symbolic_ensemble import make_buffer, train_round
 

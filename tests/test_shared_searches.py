@@ -10,7 +10,7 @@ from conftest import TINY_OPERON
 from mbrl_symbolic import ConfigError, SymbolicEnsemble
 from mbrl_symbolic.backends import SerialBackend
 from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round, mse
-from mbrl_symbolic.settings import BudgetConfig, NoiseConfig, ReuseConfig, SelectionConfig
+from mbrl_symbolic.settings import BudgetConfig, NoiseConfig
 
 
 class RecordingBackend(SerialBackend):

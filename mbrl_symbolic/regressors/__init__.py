@@ -4,4 +4,4 @@ from .operon import OperonRegressor
 from .sindy import SINDyRegressor
 
 __all__ = ["OperonRegressor", "Regressor", "RegressorCfg", "SINDyRegressor", "build", "check_regressor",
-           "fitted_expression"]
+           "checked_regressor", "fitted_expression", "symbol_list"]
