@@ -34,6 +34,10 @@ REMOVED = {
 }
 
 
+# The top-level keys that conf/symbolic_regressor/operon.yaml reads (a sweep's tiny searches).
+SYMBOLIC_SEARCH_KEYS = ("row_evaluations", "population_size")
+
+
 def refuse_release_01_keys(overrides: Optional[Mapping[str, Any]]) -> None:
     """Raises a :class:`ConfigError` naming each release-0.1 key set in the run's ``overrides``
     node and the key that replaces it."""
@@ -89,6 +93,11 @@ def validate(cfg: omegaconf.DictConfig, env: gym.Env) -> None:
             refuse_release_01_keys(OmegaConf.select(cfg, "overrides", default=None))
         except ConfigError as e:
             problems.append(str(e))
+        search = OmegaConf.select(cfg, "symbolic_search", default=None)
+        unknown = sorted(set(search or ()) - set(SYMBOLIC_SEARCH_KEYS))
+        if unknown:
+            problems.append(f"symbolic_search.{unknown[0]}: the symbolic searches read only "
+                            f"{', '.join('symbolic_search.' + k for k in SYMBOLIC_SEARCH_KEYS)}")
         if OmegaConf.select(cfg, "algorithm.normalize", default=False):
             problems.append("algorithm.normalize=true: SymbolicEnsemble standardises its inputs itself and writes its "
                             "equations in the environment's raw variables; set algorithm.normalize=false.")

@@ -54,8 +54,8 @@ TINY_MEASURE = {"sizes": [40], "n_test": 200, "plan_steps": 2, "batch_sizes": [6
 TINY_COMMON = ["overrides.cem_population_size=20", "overrides.planning_horizon=3", "overrides.cem_num_iters=1",
                "algorithm.num_particles=3", "overrides.trial_length=6", "overrides.num_elites=3",
                "dynamics_model.ensemble_size=3"]
-TINY_MODEL = {"symbolic": ["dynamics_model.regressor.population_size=40", "dynamics_model.regressor.generations=10",
-                           "dynamics_model.regressor.max_evaluations=2000"],
+TINY_MODEL = {"symbolic": ["dynamics_model.regressor.population_size=40", "++dynamics_model.regressor.generations=10",
+                           "++dynamics_model.regressor.max_evaluations=2000"],
               "mlp": ["dynamics_model.hid_size=16"], "zero": []}
 # Keys that each model's config sets itself, whatever this run's command line says.
 OWN_KEYS = ("dynamics_model", "root_dir", "overrides.num_steps")

@@ -11,7 +11,7 @@ one per evaluation episode.
 The run of docs/results.md ("Learning curves on CartPole"; Operon's budget pinned to 2e5 as measured):
 
     .venv/bin/python scripts/learning_curve.py -m dynamics_model=symbolic,mlp seed=0,1,2 \
-        ++symbolic_search.max_evaluations=200000 [hydra/launcher=local]
+        ++symbolic_search.row_evaluations=4e7 [hydra/launcher=local]
 
 Settings: scripts/conf/learning_curve.yaml (`measure.*`, the paper's MLP training under
 `overrides:`, and any mbrl-symbolic key); rows and the summary (`learning_curve_summary.md`,

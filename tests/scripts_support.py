@@ -9,12 +9,12 @@ from typing import Dict, List
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 # For runs of the symbolic model only.
-TINY_SYMBOLIC = ["dynamics_model.regressor.population_size=60", "dynamics_model.regressor.max_evaluations=3000",
-                 "dynamics_model.regressor.generations=30", "overrides.num_epochs_train_model=3"]
+TINY_SYMBOLIC = ["dynamics_model.regressor.population_size=60", "++dynamics_model.regressor.max_evaluations=3000",
+                 "++dynamics_model.regressor.generations=30", "overrides.num_epochs_train_model=3"]
 # For sweeps over the symbolic model and others: top-level keys that only the Operon regressor reads
 # (conf/symbolic_regressor/operon.yaml).
-TINY = ["++symbolic_search.population_size=60", "++symbolic_search.max_evaluations=3000",
-        "++symbolic_search.generations=30", "overrides.num_epochs_train_model=3"]
+TINY = ["++symbolic_search.population_size=60", "++symbolic_search.row_evaluations=5e5",
+        "overrides.num_epochs_train_model=3"]
 TINY_CEM = ["overrides.cem_population_size=40", "overrides.cem_num_iters=2", "algorithm.num_particles=6"]  # 240 rows: a multiple of 3 and 5 elites
 
 

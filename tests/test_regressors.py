@@ -74,7 +74,7 @@ def test_the_budget_follows_the_rows():
     assert est.budget(200) == 100_000  # 3.4e7 / (200 + 140)
     assert est.budget(20) == int(3.4e7 / 160) and est.budget(20) > 2 * est.budget(200)
     assert est.budget(0) == int(3.4e7 / 140) and OperonRegressor(row_evaluations=1e12).budget(10) == 10**6
-    assert OperonRegressor(max_evaluations=5000).budget(10**6) == 5000  # no row budget: max_evaluations
+    assert OperonRegressor(row_evaluations=None, max_evaluations=5000).budget(10**6) == 5000  # no row budget
 
 
 def _operon(**kwargs):

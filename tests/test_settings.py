@@ -16,6 +16,7 @@ from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings
 from mbrl_symbolic.fitting.noise_model import fit_noise
 from mbrl_symbolic.front import FrontEntry, select_from_front
+from mbrl_symbolic.regressors import OperonRegressor
 
 README = Path(__file__).parents[1] / "README.md"
 
@@ -118,8 +119,9 @@ def test_by_default_the_equations_depend_on_the_seed_and_the_data_not_on_the_clo
     for overrides in ("pets_toy_1d", "pets_cartpole"):
         node = plugin_cfg(f"overrides={overrides}").dynamics_model
         # No search stops at a wall time; the round's safety net sits far above any round measured.
-        assert node.regressor.max_time is None and node.budget.fit_time_limit >= 3600
+        assert node.regressor.get("max_time") is None and node.budget.fit_time_limit >= 3600
         assert node.regressor.n_threads is None  # the cores, as the backend shares them
+    assert OperonRegressor().max_time is None
 
 
 def test_concurrency_follows_the_machines_cores():

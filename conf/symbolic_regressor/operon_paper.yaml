@@ -16,5 +16,7 @@ generations: 10000
 row_evaluations: null
 max_evaluations: 1000000000000
 chunks: 1
+retry_r2: 0.0
+retry_factor: 1
 optimizer_iterations: 5
 n_threads: 10

@@ -46,15 +46,18 @@ class OperonRegressor:
     pieces, held-out error).
 
     Args:
-        row_evaluations (float, optional): the budget of one fit, in row evaluations: the fit gets
+        row_evaluations (float, optional): the budget of one fit, the one knob to change: in row
+            evaluations, a count that means the same on every machine. The fit gets
             ``row_evaluations / (rows + 140)`` evaluations (140 rows: Operon's cost per evaluation
-            beyond the rows), at most ``max_evaluations``. ``None``: ``max_evaluations``.
+            beyond the rows), so its wall time stays about the same for any number of rows; at
+            most ``max_evaluations``. ``None``: ``max_evaluations``.
         max_evaluations (int): the most evaluations of one fit (before a retry).
         chunks (int): pieces the budget is searched in.
         patience (int): pieces without held-out improvement before a good fit stops.
         retry_r2 (float): held-out R2 below which a fit is not stopped early and may be extended.
         retry_factor (float): the most the budget is extended by, as a factor.
-        max_time (int, optional): seconds for the whole fit.
+        max_time (int, optional): seconds for the whole fit: a safety net that makes the result
+            depend on the machine's speed (the round's ``budget.fit_time_limit`` sets it).
         generations (int, in ``operon``): the most generations of the whole fit, all pieces
             together. Pieces are whole generations (sized from Operon's evaluation counts), so the
             same ``random_state`` gives the same result with any ``n_threads``.
@@ -64,8 +67,9 @@ class OperonRegressor:
             ``n_threads``...).
     """
 
-    def __init__(self, row_evaluations: Optional[float] = None, max_evaluations: int = 1_000_000, chunks: int = 1,
-                 patience: int = 1, retry_r2: float = 0.0, retry_factor: float = 1.0, max_time: Optional[int] = None, random_state: Optional[int] = None, **operon: Any):
+    def __init__(self, row_evaluations: Optional[float] = 2e8, max_evaluations: int = 1_000_000, chunks: int = 8,
+                 patience: int = 1, retry_r2: float = 0.999, retry_factor: float = 4.0, max_time: Optional[int] = None,
+                 random_state: Optional[int] = None, **operon: Any):
         self.row_evaluations = row_evaluations
         self.max_evaluations = max_evaluations
         self.chunks = chunks
