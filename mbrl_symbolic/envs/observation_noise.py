@@ -4,7 +4,9 @@ from typing import Optional, Sequence, Union
 import gymnasium as gym
 import numpy as np
 
-from .process_noise import standard_deviations
+from .process_noise import noise_generator, standard_deviations
+
+_STREAM = "mbrl_symbolic.envs.ObservationNoise"
 
 
 class ObservationNoise(gym.ObservationWrapper):
@@ -25,11 +27,11 @@ class ObservationNoise(gym.ObservationWrapper):
     def __init__(self, env: gym.Env, sigma: Union[float, Sequence[float]], seed: Optional[int] = None):
         super().__init__(env)
         self.sigma = standard_deviations(sigma, env.observation_space.shape[0], "overrides.observation_noise")
-        self._rng = np.random.default_rng(seed)
+        self._rng = noise_generator(seed, _STREAM)
 
     def reset(self, *, seed: Optional[int] = None, options=None):
         if seed is not None:
-            self._rng = np.random.default_rng(seed + 2)
+            self._rng = noise_generator(seed, _STREAM)
         # MBRL-lib's own envs take no `options`: pass it only when there is one.
         obs, info = self.env.reset(seed=seed, **({} if options is None else {"options": options}))
         return self.observation(obs), info

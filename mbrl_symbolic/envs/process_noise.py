@@ -1,4 +1,5 @@
 """Process noise for experiments: Gaussian noise added to the state after every step."""
+import zlib
 from typing import Any, Optional, Sequence, Union
 
 import gymnasium as gym
@@ -7,8 +8,20 @@ import numpy as np
 from mbrl_symbolic.checks import ConfigError
 
 _STATE_NAMES = ("state", "_state")
+_STREAM = "mbrl_symbolic.envs.ProcessNoise"
 _FIX = ("Use an env whose observation is its state (toy_1d, cartpole_continuous, gymnasium's CartPole or "
         "MountainCar, InvertedPendulum-v4), or leave overrides.process_noise unset.")
+
+
+def noise_generator(seed: Optional[int], stream: str) -> np.random.Generator:
+    """The random generator of one noise source, seeded with ``seed`` (None: fresh entropy).
+
+    Every source gets a stream of its own for the same seed, named by ``stream``, so that one seed
+    (a config's ``seed``, passed to every wrapper) gives independent noises; the stream is a
+    spawn key of ``SeedSequence(seed)``, which gymnasium's own ``np_random`` for that seed (the
+    env's start states) uses without one, and different seeds never share a stream.
+    """
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(zlib.crc32(stream.encode()),)))
 
 
 def standard_deviations(sigma: Union[float, Sequence[float]], size: int, key: str) -> np.ndarray:
@@ -44,7 +57,7 @@ class ProcessNoise(gym.Wrapper):
         size = env.observation_space.shape[0]
         self.sigma = standard_deviations(sigma, size, "overrides.process_noise")
         self._get, self._set = self._accessors(env.unwrapped, size)
-        self._rng = np.random.default_rng(seed)
+        self._rng = noise_generator(seed, _STREAM)
 
     def _accessors(self, env: Any, size: int):
         """``(get, set)`` of the state as an array of shape ``(size,)``; ``get`` may give None
@@ -77,7 +90,7 @@ class ProcessNoise(gym.Wrapper):
 
     def reset(self, *, seed: Optional[int] = None, options=None):
         if seed is not None:
-            self._rng = np.random.default_rng(seed + 1)
+            self._rng = noise_generator(seed, _STREAM)
         # MBRL-lib's own envs take no `options`: pass it only when there is one.
         obs, info = self.env.reset(seed=seed, **({} if options is None else {"options": options}))
         state = self._get()
