@@ -5,15 +5,30 @@ PY := $(VENV)/bin/python
 # CPU build by default (it lies on these machines' disk); a CUDA user sets e.g.
 #   make setup TORCH_SPEC="torch==2.13.0 --index-url <PyTorch CUDA wheel index>"
 TORCH_SPEC ?= torch==2.13.0
+# The default stack: the newest gymnasium and mujoco verified with mbrl 0.2.0 (docs/stack.md).
+# pip keeps an installed version that satisfies pyproject's ranges, so the versions are named.
+STACK_SPEC ?= gymnasium==1.4.0 mujoco==4.0.0
 PIP := $(PY) -m pip --disable-pip-version-check
 
 .PHONY: setup demo test fuzz clean
 
-$(VENV)/.deps: pyproject.toml
+# $(call repair_mujoco,PYTHON): mujoco 4 installed over 3.x (or back) in place leaves its compiled
+# core deleted by the old version's uninstall, while pip's metadata says all is well; reinstalling
+# the same versions of mujoco and its parts puts the files back. Fails if mujoco still cannot load.
+define repair_mujoco
+	$(1) -c "import mujoco" 2>/dev/null || { \
+	  echo "mujoco does not import: reinstalling $$($(1) -m pip list --format=freeze 2>/dev/null | grep -E '^mujoco(-core|-studio)?==' | tr '\n' ' ')"; \
+	  $(1) -m pip --disable-pip-version-check install --quiet --force-reinstall --no-deps \
+	    $$($(1) -m pip list --format=freeze 2>/dev/null | grep -E '^mujoco(-core|-studio)?=='); }
+	$(1) -c "import mujoco; mujoco.MjModel.from_xml_string('<mujoco/>')"
+endef
+
+$(VENV)/.deps: pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet $(TORCH_SPEC)
 	$(PIP) install --quiet --no-deps mbrl==0.2.0
-	$(PIP) install --quiet ".[test]"
+	$(PIP) install --quiet ".[test]" $(STACK_SPEC)
+	$(call repair_mujoco,$(PY))
 	touch $@
 
 setup: $(VENV)/.deps

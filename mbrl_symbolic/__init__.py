@@ -4,11 +4,21 @@
 names below are imported on first use, so that the pure parts (e.g. ``mbrl_symbolic.expression``)
 import without mbrl, gymnasium or torch; importing the model checks the MBRL-lib stack first and
 raises one :class:`IncompatibleStackError` naming the fix.
+
+Importing any part of the plugin also registers its gymnasium envs (``mbrl_symbolic/Toy1D-v0``,
+``mbrl_symbolic/Swimmer-v4``) and adapts MBRL-lib 0.2.0 to gymnasium 1.x, each once gymnasium or
+the MBRL-lib module concerned is imported (:mod:`mbrl_symbolic._compat`): importing nothing here.
 """
 import importlib
 from typing import Any
 
+from mbrl_symbolic import _compat
+from mbrl_symbolic.envs import registration as _registration
+
 __version__ = "0.1.0"
+
+_compat.adapt_mbrl()
+_registration.register_on_gymnasium_import()
 
 _EXPORTS = {
     "SymbolicEnsemble": "mbrl_symbolic.models",

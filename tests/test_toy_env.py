@@ -1,8 +1,5 @@
-"""The toy 1-D MDP: dynamics, reward, bounds, seeding and gymnasium registration."""
-import os
-import subprocess
-import sys
-
+"""The toy 1-D MDP: dynamics, reward, bounds, seeding and gymnasium registration (how the plugin
+registers it on each gymnasium: tests/test_stack.py)."""
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -62,18 +59,6 @@ def test_registered_with_gymnasium():
         steps += 1
         done = term or trunc
     assert steps == 10
-
-
-def test_import_gymnasium_alone_registers_the_toy(tmp_path):
-    # gymnasium loads the plugin's `gymnasium.envs` entry point on its own import: nothing of
-    # mbrl_symbolic is imported first. The installed distribution (not the source tree) is what
-    # a user has, so the child process gets no PYTHONPATH and runs outside the clone.
-    code = ("import sys, gymnasium as gym; env = gym.make('mbrl_symbolic/Toy1D-v0'); env.reset(seed=0); "
-            "env.step(env.action_space.sample()); print(env.spec.max_episode_steps, 'omegaconf' in sys.modules)")
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["10", "False"]  # the hook imports none of the plugin's dependencies
 
 
 @pytest.mark.parametrize("s0", [0.3, -1.0, 0.0])
