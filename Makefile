@@ -10,7 +10,7 @@ TORCH_SPEC ?= torch==2.13.0
 STACK_SPEC ?= gymnasium==1.4.0 mujoco==4.0.0
 PIP := $(PY) -m pip --disable-pip-version-check
 
-.PHONY: setup demo test fuzz clean
+.PHONY: setup demo test lint fuzz clean
 
 # $(call repair_mujoco,PYTHON): mujoco 4 installed over 3.x (or back) in place leaves its compiled
 # core deleted by the old version's uninstall, while pip's metadata says all is well; reinstalling
@@ -56,6 +56,9 @@ fuzz: setup
 	cd tests && for run in $$(seq $(FUZZ_RUNS)); do \
 	  $(abspath $(VENV))/bin/python -m pytest -q -m hypothesis --hypothesis-profile=fuzz $(PYTEST_ARGS) || exit 1; \
 	done
+
+lint: $(VENV)/.deps
+	$(VENV)/bin/ruff check .
 
 clean:
 	rm -rf $(VENV) exp build *.egg-info
