@@ -29,6 +29,15 @@ def test_tests_run_against_the_installed_wheel():
     assert shipped and installed == shipped
 
 
+def test_the_wheel_has_every_module_of_the_tree():
+    # setuptools finds the packages itself: a subpackage added to the tree is in the wheel.
+    site = Path(sysconfig.get_paths()["purelib"]).resolve()
+    tree = {p.relative_to(REPO) for top in ("mbrl_symbolic", "hydra_plugins") for p in (REPO / top).rglob("*.py")
+            if "conf" not in p.relative_to(REPO).parts}
+    assert {p for p in tree if not (site / p).is_file()} == set()
+    assert Path("hydra_plugins/mbrl_symbolic_searchpath/__init__.py") in tree
+
+
 def test_hydra_plugin_is_discoverable():
     from hydra.core.plugins import Plugins
     from hydra.plugins.search_path_plugin import SearchPathPlugin
