@@ -167,8 +167,9 @@ _after_import = _AfterImport()
 
 
 def when_imported(name: str, callback: Callable[[ModuleType], None]) -> None:
-    """Calls ``callback(module)`` once module ``name`` is imported: now if it already is, else
-    right after its import (whoever imports it). Importing nothing, it keeps the caller light.
+    """Calls ``callback(module)`` once module ``name`` is imported: now if it already is (in
+    ``sys.modules``, also while its own import is still running, in an import cycle), else right
+    after its import (whoever imports it). Importing nothing, it keeps the caller light.
 
     Args:
         name (str): the module's full name, e.g. ``"mbrl.env.cartpole_continuous"``.
@@ -185,6 +186,15 @@ def when_imported(name: str, callback: Callable[[ModuleType], None]) -> None:
 
 def adapt_mbrl() -> None:
     """Applies :func:`accept_reset_options` and :func:`state_through_unwrapped` to MBRL-lib as soon
-    as the modules they change are imported (``import mbrl_symbolic`` calls this)."""
+    as the modules they change are imported (``import mbrl_symbolic`` calls this), under gymnasium
+    >= 1.0. gymnasium 0.29 needs neither (its wrappers pass no ``options`` and forward attributes),
+    and there the plugin may be imported from inside MBRL-lib's own import (gymnasium's entry point
+    runs while ``mbrl.env.cartpole_continuous`` imports gymnasium), before the class exists."""
+    try:
+        gymnasium = Version(metadata.version("gymnasium"))
+    except metadata.PackageNotFoundError:  # nothing to adapt to; check_stack names it
+        return
+    if gymnasium < Version("1.0"):
+        return
     when_imported("mbrl.env.cartpole_continuous", accept_reset_options)
     when_imported("mbrl.util.mujoco", state_through_unwrapped)

@@ -60,9 +60,9 @@ def test_mujoco_v5_env_builds_resets_and_steps(name):
 @pytest.mark.parametrize("env_id", ["HalfCheetah-v2", "Hopper-v3", "Humanoid-v3"])
 def test_mujoco_py_ids_name_the_versions_that_build(env_id):
     name = env_id.split("-")[0]
-    newest = f"overrides.env=gym___{name}-v5 (gymnasium >= 1.0" if GYMNASIUM_1 else f"overrides.env=gym___{name}-v4"
+    v5 = f"overrides.env=gym___{name}-v5 (gymnasium >= 1.0; " if GYMNASIUM_1 else ""
     with pytest.raises(ConfigError, match=rf"overrides.env='gym___{env_id}' does not build with gymnasium .*"
-                                          rf"Use the same env in a version that builds here: {re.escape(newest)}.*"
+                                          rf"Use the same env in a version that builds here: {re.escape(v5)}.*"
                                           rf"overrides.env=gym___{name}-v4 \(the observation and action spaces"):
         make_env(_composed(f"overrides.env=gym___{env_id}"))
 

@@ -58,12 +58,12 @@ def test_mbrls_cartpole_resets_through_gymnasiums_wrappers(tmp_path, order):
     code = "; ".join([*(imports if order == "mbrl first" else imports[::-1]),
                       "import gymnasium as gym",
                       "env = gym.wrappers.TimeLimit(cartpole.CartPoleEnv(), max_episode_steps=200)",
-                      "print(env.reset(seed=0)[0].tolist()); print(env.reset(seed=0, options=None)[0].tolist())",
-                      "print(cartpole.CartPoleEnv().reset(seed=0, options={})[0].tolist())"])
+                      "print(env.reset(seed=0)[0].tolist()); print(cartpole.CartPoleEnv().reset(seed=0)[0].tolist())",
+                      *(["print(cartpole.CartPoleEnv().reset(seed=0, options={})[0].tolist())"] if GYMNASIUM_1 else [])])
     out = _python(code, tmp_path)
     assert out.returncode == 0, out.stderr
-    first, again, direct = out.stdout.split("\n")[:3]
-    assert first == again == direct  # the seed still decides the start state
+    starts = out.stdout.split("\n")[:3 if GYMNASIUM_1 else 2]
+    assert len(set(starts)) == 1  # the seed still decides the start state
 
 
 def test_cartpole_continuous_runs_through_make_env():
