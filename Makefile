@@ -10,7 +10,7 @@ TORCH_SPEC ?= torch==2.13.0
 STACK_SPEC ?= gymnasium==1.4.0 mujoco==4.0.0
 PIP := $(PY) -m pip --disable-pip-version-check
 
-.PHONY: setup demo test lint fuzz clean
+.PHONY: setup demo test lint smoke-gym029 fuzz clean
 
 # $(call repair_mujoco,PYTHON): mujoco 4 installed over 3.x (or back) in place leaves its compiled
 # core deleted by the old version's uninstall, while pip's metadata says all is well; reinstalling
@@ -60,5 +60,32 @@ fuzz: setup
 lint: $(VENV)/.deps
 	$(VENV)/bin/ruff check .
 
+# The previous stack, gymnasium 0.29.1 with mujoco 3 (the docs' numbers were measured on it), in a
+# small venv of its own: the stack's tests and one short stock-PETS run of the toy MDP.
+VENV_GYM029 := .venv-gym029
+PY_GYM029 := $(VENV_GYM029)/bin/python
+# Three 10-step episodes after 100 random steps, a small planner and tiny searches: about 30 s.
+SMOKE_ARGS ?= overrides.num_steps=30 algorithm.initial_exploration_steps=100 overrides.cem_population_size=100 \
+  overrides.cem_num_iters=3 overrides.num_epochs_train_model=3 dynamics_model.regressor.population_size=60 \
+  dynamics_model.regressor.generations=30 dynamics_model.regressor.max_evaluations=3000 \
+  dynamics_model.regressor.n_threads=1
+smoke-gym029:
+	test -x $(PY_GYM029) || $(PYTHON) -m venv $(VENV_GYM029)
+	$(PY_GYM029) -m pip --disable-pip-version-check install --quiet $(TORCH_SPEC)
+	$(PY_GYM029) -m pip --disable-pip-version-check install --quiet --no-deps mbrl==0.2.0
+	$(PY_GYM029) -m pip --disable-pip-version-check install --quiet . "gymnasium==0.29.1" "mujoco>=3.2,<4" \
+	  "pytest>=8" "hypothesis>=6.100"
+	$(call repair_mujoco,$(PY_GYM029))
+	# The plugin as this tree builds it, also when the venv is reused (the version number is the same).
+	rm -rf build
+	$(PY_GYM029) -m pip --disable-pip-version-check install --quiet --force-reinstall --no-deps .
+	$(PY_GYM029) -c "import gymnasium, mujoco; print('gymnasium', gymnasium.__version__, 'mujoco', mujoco.__version__)"
+	cd tests && $(abspath $(PY_GYM029)) -m pytest -q -p no:xdist -p no:cacheprovider test_stack.py test_toy_env.py \
+	  test_mujoco_envs.py $(PYTEST_ARGS)
+	rm -rf exp/smoke-gym029
+	start=$$(date +%s) && $(VENV_GYM029)/bin/mbrl-symbolic root_dir=$(abspath exp/smoke-gym029) device=cpu $(SMOKE_ARGS) \
+	  && echo "smoke run: $$(( $$(date +%s) - start )) s"
+	test -n "$$(find exp/smoke-gym029 -name results.csv)"
+
 clean:
-	rm -rf $(VENV) exp build *.egg-info
+	rm -rf $(VENV) $(VENV_GYM029) exp build *.egg-info
