@@ -156,9 +156,11 @@ def test_migration_of_a_predefined_collision_model():
     assert [(g.get("contype"), g.get("conaffinity")) for g in migrated.iter("geom")] == [("0", "0"), (None, None)]
 
 
-def test_inverted_double_pendulums_termination_is_the_envs():
+@pytest.mark.parametrize("version", [4, 5] if GYMNASIUM_1 else [4])
+def test_inverted_double_pendulums_termination_is_the_envs(version):
     # Random episodes of the real env: the function ends exactly the transitions the env ends.
-    cfg = _composed("overrides.env=gym___InvertedDoublePendulum-v4", "overrides.term_fn=inverted_double_pendulum")
+    cfg = _composed(f"overrides.env=gym___InvertedDoublePendulum-v{version}",
+                    "overrides.term_fn=inverted_double_pendulum")
     env, term_fn, _ = make_env(cfg)
     assert cfg.overrides.term_fn == "inverted_double_pendulum"  # the caller's config keeps the name
     rng = np.random.default_rng(0)
@@ -174,7 +176,7 @@ def test_inverted_double_pendulums_termination_is_the_envs():
     done = term_fn(torch.as_tensor(np.array(acts)), torch.as_tensor(np.array(obs)))
     assert done.shape == (len(obs), 1) and done.dtype == torch.bool
     assert done[:, 0].tolist() == ended and sum(ended) == 100
-    assert term_fn(torch.zeros(1, 1), torch.full((1, 11), float("nan"))).item()
+    assert term_fn(torch.zeros(1, 1), torch.full(next_obs[None].shape, float("nan"))).item()
 
 
 def test_term_fn_names_mbrls_the_plugins_or_a_dotted_path():
