@@ -12,7 +12,8 @@ from packaging.specifiers import SpecifierSet
 from packaging.version import Version
 
 # (distribution, the versions that work), checked in this order. gymnasium 0.29.1 and 1.x both run
-# (1.x with the adaptations below); 0.26-0.28 need numpy < 2, which the plugin does not support.
+# (1.x with the adaptations below); 0.26.3 (mbrl's pin) uses np.bool8, gone in numpy 2, and 0.27-0.29.0
+# were never verified.
 SUPPORTED: List[Tuple[str, str]] = [
     ("mbrl", ">=0.2.0,<0.3"),
     ("hydra-core", ">=1.3.2,<1.4"),
