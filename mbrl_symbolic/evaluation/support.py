@@ -1,6 +1,8 @@
-"""Where each member's data end: an epistemic variance that is zero on the inputs a member was
-fitted on and grows with the distance beyond them, as a Gaussian process's variance grows away
-from its data."""
+"""Where each member's data end: the box of the inputs a member was fitted on, and a variance that
+is zero inside it and grows with the distance beyond, as a Gaussian process's variance grows away
+from its data. The model no longer adds it to its noise (release 1.0 removed `noise.epistemic`,
+which helped on no system measured); it is the support box that a learned part of a member can
+fade with beyond the data."""
 from typing import Sequence
 
 import numpy as np
