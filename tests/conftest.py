@@ -59,11 +59,19 @@ TINY_OPERON = {
     "max_length": 20,
     "n_threads": 1,
     "max_time": 5,
+    # One piece, no retries: a search of fixed cost (the shipped preset's chunks and retries are
+    # OperonRegressor's defaults, tested in test_regressors.py).
+    "chunks": 1,
+    "retry_r2": 0.0,
+    "retry_factor": 1,
 }
 TINY_OPERON_OVERRIDES = [
     "dynamics_model.regressor.population_size=60",
-    "dynamics_model.regressor.generations=30",
-    "dynamics_model.regressor.max_evaluations=3000",
+    "++dynamics_model.regressor.generations=30",
+    "++dynamics_model.regressor.max_evaluations=3000",
+    "++dynamics_model.regressor.chunks=1",
+    "++dynamics_model.regressor.retry_r2=0.0",
+    "++dynamics_model.regressor.retry_factor=1",
     "dynamics_model.regressor.n_threads=1",
 ]
 

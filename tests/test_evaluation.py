@@ -251,7 +251,7 @@ def test_the_vector_math_build_runs_libmvec_and_agrees_with_the_scalar_build(mon
             with torch.no_grad():
                 c = torch.tensor(evaluator.initial_constants, dtype=torch.float64)
                 out = evaluator.routed([2, 0, 1], x.to(dtype), c, positions, guard)
-            library = pathlib.Path(evaluator._lib._name).read_bytes()
+            library = evaluator._lib.cached.read_bytes()
             results.append((out, int(guard.nonfinite_outputs), library))
         (vector, vector_bad, vector_lib), (scalar, scalar_bad, scalar_lib) = results
         # The SIMD variants really are linked, only there, and float rows get float's (sinf's).

@@ -30,7 +30,7 @@ FAST_TOY = ["algorithm.initial_exploration_steps=30", "overrides.num_steps=20", 
     ("dynamics_model.regressor._target_=no.such.Regressor", "cannot build no.such.Regressor"),
     ("dynamics_model.regressor._target_=builtins.dict", "has no fit() method"),
     ("dynamics_model.in_size=5", "dynamics_model.in_size=5: this environment needs 2"),
-    ("dynamics_model.regressor.max_evaluations=-1", "max_evaluations must be an integer >= 1 or null, got -1"),
+    ("++dynamics_model.regressor.max_evaluations=-1", "max_evaluations must be an integer >= 1 or null, got -1"),
     ("overrides.cem_population_size=-3", "overrides.cem_population_size must be an integer >= 1, got -3"),
     ("overrides.validation_ratio=1.5", "validation_ratio must be a number in [0, 1), got 1.5"),
     ("dynamics_model.propagation_method=ts_inf", "propagation_method='ts_inf'"),
@@ -230,8 +230,8 @@ def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
     # Large enough searches that the second round is still running when the signal arrives.
     args = [f"root_dir={tmp_path}", "device=cpu", "algorithm.initial_exploration_steps=30", "overrides.num_steps=40",
             "overrides.cem_population_size=50", "overrides.cem_num_iters=2", "overrides.num_epochs_train_model=2",
-            "dynamics_model.regressor.max_evaluations=200000", "dynamics_model.regressor.population_size=300",
-            "dynamics_model.regressor.chunks=1", "dynamics_model.regressor.retry_factor=1",
+            "++dynamics_model.regressor.max_evaluations=200000", "dynamics_model.regressor.population_size=300",
+            "++dynamics_model.regressor.chunks=1", "++dynamics_model.regressor.retry_factor=1",
             "dynamics_model.regressor.n_threads=1"]
     proc = subprocess.Popen([sys.executable, "-m", "mbrl_symbolic", *args], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -93,6 +93,6 @@ def test_mbpo_on_cartpole(tmp_path, dynamics_model):
             "overrides.num_sac_updates_per_step=1", "overrides.effective_model_rollouts_per_step=20",
             "overrides.freq_train_model=100", *TINY_OPERON_OVERRIDES]
     if dynamics_model != "symbolic":
-        args = [a for a in args if not a.startswith("dynamics_model.regressor")]
+        args = [a for a in args if "dynamics_model.regressor" not in a]
     _check(run_cli(args, tmp_path))
     _rows(tmp_path)

@@ -151,7 +151,7 @@ def test_stock_pets_runs_the_probabilistic_model(tmp_path):
     out = run_cli(["dynamics_model=symbolic_gaussian", "algorithm.initial_exploration_steps=30", "overrides.num_steps=10",
                    "overrides.cem_population_size=60", "overrides.cem_num_iters=3", "overrides.num_epochs_train_model=3",
                    "++overrides.process_noise=0.01", "dynamics_model.regressor.population_size=60",
-                   "dynamics_model.regressor.max_evaluations=3000", "dynamics_model.regressor.n_threads=1"], tmp_path)
+                   "++dynamics_model.regressor.max_evaluations=3000", "dynamics_model.regressor.n_threads=1"], tmp_path)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     report = json.loads(next(tmp_path.rglob("equations.json")).read_text())
     assert set(report["members"][0]["noise"]) == {"s'", "reward"}

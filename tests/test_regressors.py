@@ -144,3 +144,13 @@ def test_paired_se_cancels_rows_that_every_candidate_misses_alike():
     assert select_from_front(front[:1] + [_entry(9, math.inf)], "paired_se", np.stack([errors[0], np.full(40, np.inf)])) == 0
     with pytest.raises(ValueError, match="3 rows of errors for 2 candidates"):
         select_from_front(front, "paired_se", np.concatenate([errors, errors[:1]]))
+
+
+def test_a_search_stopped_by_its_clock_says_so_even_between_pieces():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, (200, 3))
+    y = np.sin(3 * X[:, 0]) * X[:, 1] + rng.normal(0, 0.3, 200)  # noise: the search never stops on its own
+    endless = dict(max_evaluations=10**9, generations=100_000, population_size=500, chunks=8, retry_r2=0.999)
+    stopped = _operon(max_time=2, **endless).fit(X[:150], y[:150], eval_set=(X[150:], y[150:]))
+    assert stopped.stats_["time_bound"] and stopped.stats_["seconds"] < 4
+    assert not _operon().fit(X[:150], y[:150], eval_set=(X[150:], y[150:])).stats_["time_bound"]

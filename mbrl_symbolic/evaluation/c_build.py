@@ -54,7 +54,7 @@ def build(source: str) -> ctypes.CDLL:
                                  ).encode()).hexdigest()[:24]
         library = folder / f"members_{digest}.so"
         try:
-            return _typed(ctypes.CDLL(str(library)))
+            return _typed(ctypes.CDLL(str(library)), library)
         except OSError:  # not built yet, or pruned since
             pass
         try:
@@ -63,7 +63,7 @@ def build(source: str) -> ctypes.CDLL:
             error = e
             continue
         _prune(folder)
-        return _typed(lib)
+        return _typed(lib, library)
     raise error  # every build failed: the last one's error, the scalar build's
 
 
@@ -80,7 +80,10 @@ def _compile(cc: str, source: str, flags: Sequence[str], libraries: Sequence[str
         return ctypes.CDLL(str(tmp))
 
 
-def _typed(lib: ctypes.CDLL) -> ctypes.CDLL:
+def _typed(lib: ctypes.CDLL, library: pathlib.Path) -> ctypes.CDLL:
+    """``lib`` with its entry points' signatures, and ``cached``: the cache file it was built as
+    (a new library is loaded from its temporary name)."""
+    lib.cached = library
     for name in ("routed_f32", "routed_f64"):
         fn = getattr(lib, name)
         fn.restype = ctypes.c_int64

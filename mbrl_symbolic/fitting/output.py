@@ -157,7 +157,9 @@ def _run_search(x: np.ndarray, t: np.ndarray, val: Optional[Rows], settings: Fit
     eval_set = None if val is None else ((val[0] - x_mean) / x_std, (val[1] - t_mean) / t_std)
     start = time.perf_counter()
     estimator.fit((x - x_mean) / x_std, (t - t_mean) / t_std, eval_set=eval_set)
-    bound = "max_time" in overrides and time.perf_counter() - start >= overrides["max_time"]
+    # A regressor that stops between pieces of its search says so; others ran out their clock.
+    bound = "max_time" in overrides and bool(getattr(estimator, "stats_", {}).get(
+        "time_bound", time.perf_counter() - start >= overrides["max_time"]))
     log.debug("fit on %d rows (%d held out): %s", len(x), 0 if val is None else len(val[1]),
               getattr(estimator, "stats_", None))
     standardise = [

@@ -43,7 +43,7 @@ class OperonRegressor:
     held-out squared errors and Operon's BIC and MDL, smallest first), ``expression_`` (the one
     with the lowest held-out error, or the lowest BIC without held-out rows; the ensemble chooses
     from ``front_`` itself, see ``dynamics_model.selection.rule``) and ``stats_`` (evaluations,
-    pieces, held-out error).
+    pieces, held-out error, and ``time_bound``: whether ``max_time`` stopped the search).
 
     Args:
         row_evaluations (float, optional): the budget of one fit, the one knob to change: in row
@@ -129,11 +129,12 @@ class OperonRegressor:
         generations_left = self.operon.get("generations", search.generations)
         per_generation = population * (4 + iterations if iterations else 1)  # measured from the first piece on
         start, limit, spent, pieces, stale = time.perf_counter(), budget, 0, 0, 0
-        best_error, kept = math.inf, None
+        best_error, kept, out_of_time = math.inf, None, False
         while spent < limit and generations_left > 0:
             if self.max_time is not None:
                 left = self.max_time - (time.perf_counter() - start)
                 if pieces and left < 1:
+                    out_of_time = True
                     break
                 search.set_params(max_time=max(1, int(left)))
             seed = None if self.random_state is None else (self.random_state + pieces) % 2**63
@@ -165,8 +166,10 @@ class OperonRegressor:
         self._search, self.model_ = search, trees[chosen]
         self.expression_ = front[chosen].expression
         self.front_ = sorted(front, key=lambda e: (e.size, e.error))
+        seconds = time.perf_counter() - start
         self.stats_ = {"evaluations": spent, "pieces": pieces, "budget": budget,
-                       "heldout_nmse": best_error if held_out else None, "seconds": time.perf_counter() - start}
+                       "heldout_nmse": best_error if held_out else None, "seconds": seconds,
+                       "time_bound": out_of_time or (self.max_time is not None and seconds >= self.max_time)}
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:
