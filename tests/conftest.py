@@ -1,7 +1,6 @@
 """Shared, CI-sized pieces: tiny but real regressor budgets, data from the real toy environment."""
 import os
 import subprocess
-import sys
 from pathlib import Path
 from typing import List, Optional
 
@@ -11,6 +10,7 @@ import torch
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
+import fit_seed_shift
 from mbrl_symbolic.envs import Toy1DEnv
 from mbrl_symbolic.expression import ARITY, OPERATORS
 
@@ -25,6 +25,36 @@ settings.register_profile("ci", derandomize=True, database=None, deadline=None, 
                           suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("fuzz", derandomize=False, deadline=None, print_blob=True, max_examples=1000)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--fit-seed-shift", type=int, default=0, metavar="N",
+        help="shift the random_state of every Operon search by N (default 0: the seeds the code chose), so that "
+             "the searches find other laws, as they do on another CPU; a test must pass under any shift. Reaches "
+             "the fits in the pytest process (and in each pytest-xdist worker) and the CLI and script runs that "
+             "tests start through conftest.run_cli, scripts_support.run_script or conftest.python_command (via "
+             f"tests/shifted_launch.py and ${fit_seed_shift.ENV}). Does not reach fits in the processes and ray "
+             "backends' worker processes, nor processes that tests start with a plain `python` command line.")
+
+
+def pytest_configure(config):
+    shift = config.getoption("fit_seed_shift")
+    # The environment carries the shift to the processes that tests start (fit_seed_shift.python_command).
+    if shift:
+        os.environ[fit_seed_shift.ENV] = str(shift)
+    else:
+        os.environ.pop(fit_seed_shift.ENV, None)
+    fit_seed_shift.apply(shift)
+
+
+def pytest_report_header(config):
+    shift = config.getoption("fit_seed_shift")
+    return f"Operon fit seeds shifted by {shift} (--fit-seed-shift)" if shift else None
+
+
+python_command = fit_seed_shift.python_command
 
 # Planning batches in tests are small; one thread keeps the 2-core CI machine predictable.
 torch.set_num_threads(1)
@@ -91,7 +121,7 @@ def run_cli(args: List[str], cwd: Path, timeout: int = 600, pythonpath: Optional
     if pythonpath is not None:
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(pythonpath), env.get("PYTHONPATH")]))
     return subprocess.run(
-        [sys.executable, "-m", "mbrl_symbolic", f"root_dir={cwd}", "device=cpu", *args],
+        python_command("-m", "mbrl_symbolic", f"root_dir={cwd}", "device=cpu", *args),
         cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout,
     )
 

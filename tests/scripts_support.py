@@ -3,9 +3,10 @@ import csv
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 from typing import Dict, List
+
+from fit_seed_shift import python_command
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 # For runs of the symbolic model only.
@@ -21,7 +22,7 @@ TINY_CEM = ["overrides.cem_population_size=40", "overrides.cem_num_iters=2", "al
 
 def run_script(name: str, args: List[str], cwd: Path) -> subprocess.CompletedProcess:
     """``scripts/<name>`` with ``args`` in a fresh process, as a user runs it; it must succeed."""
-    out = subprocess.run([sys.executable, str(SCRIPTS / name), *args], cwd=cwd, capture_output=True, text=True,
+    out = subprocess.run(python_command(str(SCRIPTS / name), *args), cwd=cwd, capture_output=True, text=True,
                          timeout=300, env=dict(os.environ, HYDRA_FULL_ERROR="1"))
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     return out

@@ -5,7 +5,6 @@ import json
 import pathlib
 import signal
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -14,7 +13,7 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import TINY_OPERON, TINY_OPERON_OVERRIDES, run_cli
+from conftest import TINY_OPERON, TINY_OPERON_OVERRIDES, python_command, run_cli
 from mbrl_symbolic import ModelFileError, SymbolicEnsemble
 from mbrl_symbolic.persistence import MODEL_FNAME
 
@@ -233,7 +232,7 @@ def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
             "dynamics_model.regressor.max_evaluations=200000", "dynamics_model.regressor.population_size=300",
             "dynamics_model.regressor.chunks=1", "dynamics_model.regressor.retry_factor=1",
             "dynamics_model.regressor.n_threads=1"]
-    proc = subprocess.Popen([sys.executable, "-m", "mbrl_symbolic", *args], cwd=tmp_path,
+    proc = subprocess.Popen(python_command("-m", "mbrl_symbolic", *args), cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.time() + 300
     while time.time() < deadline and not list(tmp_path.rglob("equations.json")):

@@ -4,7 +4,6 @@ import copy
 import json
 import os
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -12,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import TINY_OPERON, toy_transitions
+from conftest import TINY_OPERON, python_command, toy_transitions
 from mbrl_symbolic import SymbolicEnsemble
 from mbrl_symbolic.checks import ConfigError
 from mbrl_symbolic.expression import Expression
@@ -108,7 +107,7 @@ def test_gradients_flow_through_the_traced_graphs(fitted):
 
 
 def test_bench_tiny_writes_every_part(tmp_path):
-    out = subprocess.run([sys.executable, str(BENCH), "--tiny", "--out-dir", str(tmp_path)], cwd=tmp_path,
+    out = subprocess.run(python_command(str(BENCH), "--tiny", "--out-dir", str(tmp_path)), cwd=tmp_path,
                          capture_output=True, text=True, timeout=300, env=dict(os.environ, HYDRA_FULL_ERROR="1"))
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     data = json.loads((tmp_path / "bench.json").read_text())
