@@ -78,19 +78,37 @@ def test_equations_and_files_carry_the_noise(noisy, tmp_path):
         torch.testing.assert_close(a, b)
 
 
+def _growing_noise_rows(n=600, members=3, seed=0):
+    """s' - s = 0.5 a + N(0, 0.05^2); r = sin(s) + N(0, (0.01 exp(2.5 s^2))^2): the reward's
+    log-variance is 5 s^2 plus a constant, a polynomial law."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1, 1, (members, n, 2))
+    y = np.stack([0.5 * x[..., 1] + 0.05 * rng.standard_normal((members, n)),
+                  np.sin(x[..., 0]) + 0.01 * np.exp(2.5 * x[..., 0] ** 2) * rng.standard_normal((members, n))], -1)
+    return torch.tensor(x), torch.tensor(y)
+
+
 def test_the_noise_beyond_the_data_stays_within_what_the_data_showed():
-    # The reward's noise grows with |s| on s in [-1, 1]; a polynomial law of it grows on beyond.
+    # Polynomial noise laws grow without bound beyond the rows, in whichever inputs the search put
+    # them; each is bounded by its values on the rows it was fitted on, which lie among every
+    # member's rows, so on all the rows each member's log-variance spans exactly its bounds, and
+    # beyond the data (in any direction: which input a law grows in is the search's) it stays in
+    # them. The reward's log-variance varies by 5 over the rows, against the about 2.2 standard
+    # deviation of one row's log chi^2 noise: any search finds a law that varies.
     polynomial = dict(SEARCH, allowed_symbols="add,sub,mul,constant,variable")
     ens = SymbolicEnsemble(in_size=2, out_size=2, device="cpu", regressor=polynomial, ensemble_size=3,
                            noise={"model": "heteroscedastic"})
-    ens.update(*_noisy_rows()[:1], target=_noisy_rows()[1])
-    inside = torch.tensor(np.c_[np.linspace(-1, 1, 201), np.zeros(201)], dtype=torch.float32)
-    beyond = torch.tensor([[-50.0, 0.0], [-5.0, 0.0], [5.0, 0.0], [50.0, 0.0]])
-    std_inside = ens.forward(inside, use_propagation=False)[1].exp().sqrt()
-    std_beyond = ens.forward(beyond, use_propagation=False)[1].exp().sqrt()
-    assert (std_inside[..., 1].amax(1) > 1.5 * std_inside[..., 1].amin(1)).any()  # a searched noise law
-    assert (std_beyond <= std_inside.amax(1, keepdim=True) * (1 + 1e-4)).all()
-    assert (std_beyond >= std_inside.amin(1, keepdim=True) * (1 - 1e-4)).all()
+    x, y = _growing_noise_rows()
+    ens.update(x, target=y)
+    rows = x.reshape(-1, 2).float()
+    directions = torch.tensor([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, -1.0]])
+    beyond = torch.cat([sign * radius * directions for radius in (2.0, 5.0, 50.0) for sign in (1, -1)])
+    logvar_rows = ens.forward(rows, use_propagation=False)[1]
+    logvar_beyond = ens.forward(beyond, use_propagation=False)[1]
+    assert torch.isfinite(logvar_rows).all() and torch.isfinite(logvar_beyond).all()
+    low, high = logvar_rows.amin(1, keepdim=True), logvar_rows.amax(1, keepdim=True)
+    assert (high[..., 1] - low[..., 1] > 1.0).all()  # each member's reward noise is a searched law
+    assert (logvar_beyond <= high + 1e-4).all() and (logvar_beyond >= low - 1e-4).all()
 
 
 def test_within_range_bounds_a_log_variance_law_by_its_values_on_the_rows():
