@@ -235,20 +235,36 @@ def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
     proc = subprocess.Popen(python_command("-m", "mbrl_symbolic", *args), cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.time() + 300
-    while time.time() < deadline and not list(tmp_path.rglob("equations.json")):
+    while time.time() < deadline and proc.poll() is None and not list(tmp_path.rglob("equations.json")):
         time.sleep(0.2)
-    assert list(tmp_path.rglob("equations.json")), "first training round never finished"
+    assert list(tmp_path.rglob("equations.json")), "first training round never finished: " + _tail(proc)
     time.sleep(1.0)
+    # The signal must reach a run that is going: one that ended first would leave a complete folder.
+    assert proc.poll() is None, "the run ended before the interrupt: " + _tail(proc)
     proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=120)
+    output = proc.communicate(timeout=120)[0]
+    # Nothing catches the interrupt: Python ends with KeyboardInterrupt's traceback and exits by SIGINT.
+    assert proc.returncode == -signal.SIGINT and "KeyboardInterrupt" in output, output[-3000:]
     run_dir = next(tmp_path.rglob("equations.json")).parent
+    results = run_dir / "results.csv"
+    steps = [int(float(row["env_step"])) for row in csv.DictReader(results.open())] if results.exists() else []
+    assert max(steps, default=0) < 40, steps  # it stopped short of its 40 configured steps
     cfg = omegaconf.OmegaConf.load(run_dir / ".hydra" / "config.yaml")
     cfg.device = "cpu"
     model = mbrl.util.common.create_one_dim_tr_model(cfg, (1,), (1,), model_dir=run_dir)
-    assert model.model.fit_rounds >= 1 and np.isfinite(model.model.predict(np.zeros((4, 2)), clip=False)).all()
+    # PETS refits (and saves the model and the buffer) every 10 steps, 4 times in all: a finished run
+    # would leave 4 rounds and 30 + 30 transitions.
+    assert 1 <= model.model.fit_rounds < 4 and np.isfinite(model.model.predict(np.zeros((4, 2)), clip=False)).all()
     buffer = mbrl.util.common.create_replay_buffer(cfg, (1,), (1,), load_dir=run_dir)
-    assert buffer.num_stored >= 30
+    assert 30 <= buffer.num_stored < 60
     json.loads((run_dir / "equations.json").read_text())
+
+
+def _tail(proc: subprocess.Popen) -> str:
+    """The last output of ``proc``, once it has ended (stopped, if it had not)."""
+    if proc.poll() is None:
+        proc.kill()
+    return proc.communicate(timeout=60)[0][-3000:]
 
 
 def test_same_seed_reproduces_results_and_equations(tmp_path):
