@@ -49,6 +49,20 @@ def pytest_configure(config):
     fit_seed_shift.apply(shift)
 
 
+# Tests that compare fits in the backends' worker processes, which the shift does not reach, with
+# fits in this process, which it does: under a shift they compare two seeds, not two backends.
+UNSHIFTED_WORKER_TESTS = {"test_backends.py::test_every_backend_gives_the_serial_equations"}
+
+
+def pytest_collection_modifyitems(config, items):
+    if not config.getoption("fit_seed_shift"):
+        return
+    skip = pytest.mark.skip(reason="--fit-seed-shift does not reach the fits in the backends' worker processes")
+    for item in items:
+        if f"{item.path.name}::{item.originalname}" in UNSHIFTED_WORKER_TESTS:
+            item.add_marker(skip)
+
+
 def pytest_report_header(config):
     shift = config.getoption("fit_seed_shift")
     return f"Operon fit seeds shifted by {shift} (--fit-seed-shift)" if shift else None
