@@ -234,15 +234,20 @@ def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
             "dynamics_model.regressor.n_threads=1"]
     proc = subprocess.Popen(python_command("-m", "mbrl_symbolic", *args), cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    deadline = time.time() + 300
-    while time.time() < deadline and proc.poll() is None and not list(tmp_path.rglob("equations.json")):
-        time.sleep(0.2)
-    assert list(tmp_path.rglob("equations.json")), "first training round never finished: " + _tail(proc)
-    time.sleep(1.0)
-    # The signal must reach a run that is going: one that ended first would leave a complete folder.
-    assert proc.poll() is None, "the run ended before the interrupt: " + _tail(proc)
-    proc.send_signal(signal.SIGINT)
-    output = proc.communicate(timeout=120)[0]
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and proc.poll() is None and not list(tmp_path.rglob("equations.json")):
+            time.sleep(0.2)
+        assert list(tmp_path.rglob("equations.json")), "first training round never finished: " + _tail(proc)
+        time.sleep(1.0)
+        # The signal must reach a run that is going: one that ended first would leave a complete folder.
+        assert proc.poll() is None, "the run ended before the interrupt: " + _tail(proc)
+        proc.send_signal(signal.SIGINT)
+        output = proc.communicate(timeout=120)[0]
+    finally:  # a run that ignored the signal must not outlive the test
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     # Nothing catches the interrupt: Python ends with KeyboardInterrupt's traceback and exits by SIGINT.
     assert proc.returncode == -signal.SIGINT and "KeyboardInterrupt" in output, output[-3000:]
     run_dir = next(tmp_path.rglob("equations.json")).parent
