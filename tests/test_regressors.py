@@ -26,12 +26,19 @@ def test_sindy_adapter_recovers_a_sparse_law():
 
 
 def test_operon_adapter_exposes_the_law_it_found():
+    # Which law a tiny search finds (exact, or close to it) is the search's; the adapter guarantees
+    # that the expression it exposes computes what Operon's own tree does, on the rows and off them.
     rng = np.random.default_rng(1)
     X = rng.uniform(-1, 1, (100, 2))
-    est = OperonRegressor(**{k: v for k, v in TINY_OPERON.items() if k != "_target_"}, random_state=0)
-    e = fitted_expression(est.fit(X, X[:, 0] + 0.02 * X[:, 1]))
-    got = compile_expression(e, 0)(torch.tensor(X), torch.tensor(e.constants, dtype=torch.float64)).numpy()
-    np.testing.assert_allclose(got, X[:, 0] + 0.02 * X[:, 1], atol=1e-6)
+    y = X[:, 0] + 0.02 * X[:, 1]
+    est = OperonRegressor(**{k: v for k, v in TINY_OPERON.items() if k != "_target_"}, random_state=0).fit(X, y)
+    e = fitted_expression(est)
+    for rows in (X, rng.uniform(-3, 3, (100, 2))):
+        got = compile_expression(e, 0)(torch.tensor(rows), torch.tensor(e.constants, dtype=torch.float64)).numpy()
+        np.testing.assert_allclose(got, est.predict(rows), rtol=1e-5, atol=1e-6)  # Operon computes in float32
+    # Operon weights each variable leaf and scales its trees linearly: the one-leaf tree x0 alone
+    # explains 99.96 % of the target's variance, so any search returns a law at least as good.
+    assert np.mean((est.predict(X) - y) ** 2) < 0.01 * np.var(y)
 
 
 def test_an_estimator_without_an_expression_is_explained():
