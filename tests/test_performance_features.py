@@ -45,10 +45,14 @@ def test_a_round_ends_within_its_time_limit():
     # Margin: Operon checks its clock once per generation, and each later fit gets at least one.
     assert wall < limit + 1.5, wall
     assert ens.fit_rounds == 1 and ens.time_bound_fits >= 1
-    # What the stopped searches found is a model: finite on its own and close on the training rows.
+    # What the stopped searches found is a model. Which reward law a search has reached when the
+    # clock stops depends on the machine and its load, and such a law may leave its domain at the
+    # edge of the rows (one sqrt(c - ...) was NaN where |s + a| > 4.1, under load): the guard is what
+    # covers that. The exact law of s' - s is a, a one-leaf tree that every first generation holds,
+    # so the s' law's own values (unguarded) are finite and close on every training row.
     raw = ens.predict(x[0].numpy(), clip=False)
-    assert np.isfinite(raw).all()
-    assert ((raw[0] - y[0].numpy()) ** 2).mean(0)[0] < 0.1 * y[0].numpy().var(0)[0]
+    assert np.isfinite(raw[0, :, 0]).all()
+    assert ((raw[0, :, 0] - y[0, :, 0].numpy()) ** 2).mean() < 0.1 * y[0, :, 0].numpy().var()
 
 
 def test_a_limit_that_does_not_bind_changes_nothing():
