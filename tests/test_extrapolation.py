@@ -245,3 +245,13 @@ def test_where_the_hinges_are_searched_the_log_does_not_suggest_them(caplog):
     assert "(a kink they lack, e.g. a joint limit or a contact; fmin,fmax are searched and found none that holds): " \
            "x in " in caplog.text
     assert "selection.alternative_symbols=fmin,fmax searches for one" not in caplog.text
+
+
+def test_a_candidate_that_is_not_finite_on_the_rows_it_was_chosen_from_is_passed_over():
+    from mbrl_symbolic.fitting.candidates import choose
+
+    x = np.linspace(-2, 2, 41)[:, None]
+    rooted = FrontEntry(parse("sqrt(obs_0) + 1", ["obs_0"]), 3, 0.0, 0.0)  # NaN on the rows below 0
+    linear = FrontEntry(parse("0.5*obs_0 + 1", ["obs_0"]), 5, 1.0, 0.1)
+    assert choose([rooted, linear], "best", None, 0, x) is linear
+    assert choose([rooted], "best", None, 0, x) is rooted  # none finite: the rule still picks one

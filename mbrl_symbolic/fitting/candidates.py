@@ -62,14 +62,16 @@ def has_pole(expr: Expression, box: Box, seed: int, samples: int = 4096) -> bool
     return False
 
 
-def choose(candidates: Sequence[FrontEntry], rule: str, box: Optional[Box], seed: int,
+def choose(candidates: Sequence[FrontEntry], rule: str, box: Optional[Box], seed: int, seen: np.ndarray,
            rows: Optional[Rows] = None, errors: Optional[np.ndarray] = None) -> FrontEntry:
     """The candidate that ``rule`` (:func:`~mbrl_symbolic.front.select_from_front`) picks among
-    ``candidates`` without a pole in ``box`` (all of them where every one has a pole, or without a
-    box), smallest first. ``paired_se`` compares the candidates row by row: on their squared
-    ``errors`` (candidates, N) where given, else on the held-out ``rows``, where each candidate is
-    then scored again."""
+    ``candidates`` that are finite on the rows ``seen`` (N, D) and have no pole in ``box`` (all of
+    them where none is, or without a box), smallest first. ``paired_se`` compares the candidates
+    row by row: on their squared ``errors`` (candidates, N) where given, else on the held-out
+    ``rows``, where each candidate is then scored again."""
     order = sorted(range(len(candidates)), key=lambda i: (candidates[i].size, candidates[i].error))
+    with np.errstate(all="ignore"):  # a law that a clock-stopped search left NaN on its own rows
+        order = [i for i in order if np.isfinite(values(candidates[i].expression, seen)).all()] or order
     if box is not None:
         order = [i for i in order if not has_pole(candidates[i].expression, box, seed)] or order
     shown = [candidates[i] for i in order]

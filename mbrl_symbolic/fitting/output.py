@@ -128,7 +128,7 @@ def search(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: in
         for entry in front:
             entry.size = size(entry.expression)
         front.sort(key=lambda e: (e.size, e.error))
-        expr = choose(front, settings.rule, pole_box(check, settings.pole_margin), random_state, val).expression
+        expr = choose(front, settings.rule, pole_box(check, settings.pole_margin), random_state, check, val).expression
     else:
         expr = raw(fitted_expression(estimator))
         front = [FrontEntry(expr, size(expr))]

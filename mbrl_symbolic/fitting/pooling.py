@@ -61,8 +61,8 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
                                  errors)
         entries, errors = scored[id(x_val)]
         shown = sorted(entries, key=lambda c: (c.size, c.error))
-        box = pole_box(np.concatenate([own[m][0], x_val]), settings.pole_margin)
-        chosen = choose(entries, settings.rule, box, seed, errors=errors)
+        seen = np.concatenate([own[m][0], x_val])
+        chosen = choose(entries, settings.rule, pole_box(seen, settings.pole_margin), seed, seen, errors=errors)
         if fit.front and _key(chosen.expression) in {_key(e.expression) for e in fit.front}:
             continue  # its own candidate: the member's own choice on the same rows stands
         changed.append(m)
