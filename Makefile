@@ -67,7 +67,7 @@ PY_GYM029 := $(VENV_GYM029)/bin/python
 # Three 10-step episodes after 100 random steps, a small planner and tiny searches: about 30 s.
 SMOKE_ARGS ?= overrides.num_steps=30 algorithm.initial_exploration_steps=100 overrides.cem_population_size=100 \
   overrides.cem_num_iters=3 overrides.num_epochs_train_model=3 dynamics_model.regressor.population_size=60 \
-  dynamics_model.regressor.generations=30 dynamics_model.regressor.max_evaluations=3000 \
+  ++dynamics_model.regressor.generations=30 ++dynamics_model.regressor.max_evaluations=3000 \
   dynamics_model.regressor.n_threads=1
 smoke-gym029:
 	test -x $(PY_GYM029) || $(PYTHON) -m venv $(VENV_GYM029)
