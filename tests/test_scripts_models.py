@@ -38,3 +38,14 @@ def test_new_initial_conditions_scores_both_starts_of_each_system_and_selection(
     assert all(r["holds_same_start"] and r["holds_new_start"] for r in spring), spring  # a linear law extrapolates
     summary = (out / "new_initial_conditions_summary.md").read_text()
     assert summary.count("| spring |") == 2 and "| **all** | shell + pool |" in summary
+
+
+def test_second_round_times_both_rounds_and_counts_the_laws_kept(tmp_path):
+    out = tmp_path / "out"
+    run_script("second_round.py", ["-m", "seed=0", "measure.first=30", "measure.more=30", f"measure.out={out}",
+                                   f"root_dir={tmp_path / 'exp'}", *TINY_SYMBOLIC], tmp_path)
+    (row,) = sweep_rows(out)
+    assert row["env"] == "toy_1d" and row["laws"] == 7 * 2 and 0 <= row["kept"] <= row["laws"]
+    assert row["first_s"] > 0 and row["second_s"] > 0
+    assert abs(row["ratio"] * row["first_s"] - row["second_s"]) <= 0.01  # the ratio of the rounded seconds
+    assert "| toy_1d | 0 |" in (out / "second_round_summary.md").read_text()
