@@ -15,7 +15,7 @@ from typing import Any
 from mbrl_symbolic import _compat
 from mbrl_symbolic.envs import registration as _registration
 
-__version__ = "0.1.0"
+__version__ = "1.0.0"
 
 _compat.adapt_mbrl()
 _registration.register_on_gymnasium_import()
