@@ -1,4 +1,5 @@
-"""OmegaConf resolvers of the plugin's configs, and up-front checks of a composed run config."""
+"""OmegaConf resolvers of the plugin's configs, and up-front checks of a composed run config: value
+ranges, release 0.1's names (refused, naming the key that replaced each) and the `symbolic_search` keys."""
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import gymnasium as gym
