@@ -226,14 +226,12 @@ def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
     import mbrl.util.common
     import omegaconf
 
-    # Large enough searches that the second round is still running when the signal arrives, and
-    # searched anew (no law kept from the last round) so that it cannot end in a fraction of a second.
+    # Rounds after the first keep its laws and take a fraction of a second; a large planner makes the
+    # run spend its steps planning, in Python, where the signal lands (inside a long Operon search a
+    # signal waits for the search, and on a loaded machine one was seen not to end the run at all).
     args = [f"root_dir={tmp_path}", "device=cpu", "algorithm.initial_exploration_steps=30", "overrides.num_steps=40",
-            "dynamics_model.reuse.tolerance=null",
-            "overrides.cem_population_size=50", "overrides.cem_num_iters=2", "overrides.num_epochs_train_model=2",
-            "++dynamics_model.regressor.max_evaluations=200000", "dynamics_model.regressor.population_size=300",
-            "++dynamics_model.regressor.chunks=1", "++dynamics_model.regressor.retry_factor=1",
-            "dynamics_model.regressor.n_threads=1"]
+            "overrides.cem_population_size=3000", "overrides.cem_num_iters=5", "overrides.num_epochs_train_model=2",
+            *TINY_OPERON_OVERRIDES]
     proc = subprocess.Popen(python_command("-m", "mbrl_symbolic", *args), cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
