@@ -229,7 +229,8 @@ def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
     # Rounds after the first keep its laws and take a fraction of a second; a large planner makes the
     # run spend its steps planning, in Python, where the signal lands (inside a long Operon search a
     # signal waits for the search, and on a loaded machine one was seen not to end the run at all).
-    args = [f"root_dir={tmp_path}", "device=cpu", "algorithm.initial_exploration_steps=30", "overrides.num_steps=40",
+    # 200 steps: planning goes on for seconds after the first round, whatever the machine's speed.
+    args = [f"root_dir={tmp_path}", "device=cpu", "algorithm.initial_exploration_steps=30", "overrides.num_steps=200",
             "overrides.cem_population_size=3000", "overrides.cem_num_iters=5", "overrides.num_epochs_train_model=2",
             *TINY_OPERON_OVERRIDES]
     proc = subprocess.Popen(python_command("-m", "mbrl_symbolic", *args), cwd=tmp_path,
@@ -260,15 +261,15 @@ def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
     run_dir = next(tmp_path.rglob("equations.json")).parent
     results = run_dir / "results.csv"
     steps = [int(float(row["env_step"])) for row in csv.DictReader(results.open())] if results.exists() else []
-    assert max(steps, default=0) < 40, steps  # it stopped short of its 40 configured steps
+    assert max(steps, default=0) < 200, steps  # it stopped short of its 200 configured steps
     cfg = omegaconf.OmegaConf.load(run_dir / ".hydra" / "config.yaml")
     cfg.device = "cpu"
     model = mbrl.util.common.create_one_dim_tr_model(cfg, (1,), (1,), model_dir=run_dir)
-    # PETS refits (and saves the model and the buffer) every 10 steps, 4 times in all: a finished run
-    # would leave 4 rounds and 30 + 30 transitions.
-    assert 1 <= model.model.fit_rounds < 4 and np.isfinite(model.model.predict(np.zeros((4, 2)), clip=False)).all()
+    # PETS refits (and saves the model and the buffer) every 10 steps, 20 times in all: a finished run
+    # would leave 20 rounds and 30 + 190 transitions.
+    assert 1 <= model.model.fit_rounds < 20 and np.isfinite(model.model.predict(np.zeros((4, 2)), clip=False)).all()
     buffer = mbrl.util.common.create_replay_buffer(cfg, (1,), (1,), load_dir=run_dir)
-    assert 30 <= buffer.num_stored < 60
+    assert 30 <= buffer.num_stored < 220
     json.loads((run_dir / "equations.json").read_text())
 
 
