@@ -233,8 +233,11 @@ def test_interrupt_leaves_a_loadable_run_folder(tmp_path):
     args = [f"root_dir={tmp_path}", "device=cpu", "algorithm.initial_exploration_steps=30", "overrides.num_steps=200",
             "overrides.cem_population_size=3000", "overrides.cem_num_iters=5", "overrides.num_epochs_train_model=2",
             *TINY_OPERON_OVERRIDES]
+    # pytest-xdist's workers ignore SIGINT, and a child inherits that (Python then installs no
+    # KeyboardInterrupt handler): the run gets the default disposition a user's shell gives it.
     proc = subprocess.Popen(python_command("-m", "mbrl_symbolic", *args), cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.time() + 300
         while time.time() < deadline and proc.poll() is None and not list(tmp_path.rglob("equations.json")):
