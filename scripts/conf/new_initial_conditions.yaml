@@ -18,7 +18,7 @@ overrides:
   trial_length: ${measure.steps}
 measure:
   out: exp/new_initial_conditions
-  system: pendulum  # a name of scripts/_systems.py SYSTEMS
+  system: pendulum  # a name of scripts/_systems.py SYSTEMS (`python scripts/_systems.py` lists them all)
   steps: 200  # the one training trajectory's length, and each scored rollout's
   holds: 0.9  # an open-loop rollout "holds" when its R^2 (mean over state dimensions) is at least this
 
