@@ -132,6 +132,13 @@ def from_sympy(expr: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> Expression:
                     return chain("mul", parts)
         if len(factors) == 1:
             return emit(factors[0])
+        # a * b^-1 * c^-2 is a / (b * c^2): one division, as it is written
+        below = [i for i, f in enumerate(factors) if isinstance(f, sympy.Pow) and f.exp.is_number and f.exp.is_negative]
+        if below:
+            above = [f for i, f in enumerate(factors) if i not in below]
+            nodes.append(("div",))
+            emit_product(above) if above else nodes.append(("const", 1.0))
+            return emit_product([sympy.Pow(factors[i].base, -factors[i].exp) for i in below])
         chain("mul", [lambda f=f: emit(f) for f in factors])
 
     def emit_power(base: sympy.Expr, exponent: sympy.Expr) -> None:
@@ -164,7 +171,9 @@ def _aq_argument(factor: sympy.Expr):
     """``b`` when ``factor`` is ``(1 + b^2)^(-1/2)``, else None."""
     if not (isinstance(factor, sympy.Pow) and factor.exp == sympy.Rational(-1, 2) and isinstance(factor.base, sympy.Add)):
         return None
-    one, square = sorted(factor.base.args, key=lambda t: not t.is_number) if len(factor.base.args) == 2 else (0, 0)
+    if len(factor.base.args) != 2:
+        return None
+    one, square = sorted(factor.base.args, key=lambda t: not t.is_number)
     if not (one.is_number and float(one) == 1.0):
         return None
     scale, rest = square.as_coeff_Mul()  # c * b^2 with c > 0 is (sqrt(c) b)^2
@@ -176,14 +185,53 @@ def _aq_argument(factor: sympy.Expr):
 def simplified(expr: Expression) -> Expression:
     """``expr`` through sympy's canonical form: constant sub-trees folded, sums and products
     flattened, numbers distributed over sums (e.g. a standardised input ``w * (x - m) / s``
-    becomes ``c * x + d``), so that the node count is the one a reader sees. Returns ``expr``
-    itself when that form has no node form or is not smaller."""
+    becomes ``c * x + d``), so that the node count is the one a reader sees. Where it divides,
+    its rational normal form is tried too (:func:`_rational_form`: ``1.5 x / (x + 0.8)`` rather
+    than ``-2.75 (2.57 - 0.92 x) / (7.57 x + 6.06) + 1.17``); the smaller wins. Returns ``expr``
+    itself when no form has a node form or is smaller."""
     symbols = _real_symbols(expr.n_inputs)
+    best = expr
     try:
-        out = from_sympy(to_sympy(expr, symbols, real=True), symbols)
+        form = to_sympy(expr, symbols, real=True)
+        forms = [form] + ([_rational_form(form, symbols)] if form.has(sympy.Pow) and _divides(form) else [])
     except (ExpressionError, RecursionError, ArithmeticError, TypeError, ValueError):  # the last three: sympy's
         return expr
-    return out if len(out.nodes) <= len(expr.nodes) else expr
+    for candidate in forms:
+        try:
+            out = from_sympy(candidate, symbols)
+        except (ExpressionError, RecursionError, ArithmeticError, TypeError, ValueError):
+            continue
+        if len(out.nodes) <= len(best.nodes):
+            best = out
+    return best
+
+
+def _divides(form: sympy.Expr) -> bool:
+    return any(p.exp.is_negative for p in form.atoms(sympy.Pow) if p.exp.is_number)
+
+
+def _rational_form(form: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> sympy.Expr:
+    """``form`` as one fraction ``p / q`` of expanded numerator and denominator (sympy's
+    ``cancel``, which treats any other function as a variable), scaled so that ``q``'s leading
+    coefficient is 1, as a textbook writes ``V x / (K + x)``; coefficients below 1e-9 of their
+    polynomial's largest (a search's round-off) are dropped."""
+    numerator, denominator = sympy.fraction(sympy.cancel(sympy.together(form)))
+    if denominator.is_number:
+        return form
+    gens = [g for g in sympy.Poly(denominator * numerator).gens]
+    p, q = sympy.Poly(numerator, *gens), sympy.Poly(denominator, *gens)
+    lead = q.LC()
+
+    def coefficient(c: sympy.Expr) -> sympy.Expr:
+        value = float(c) / float(lead)
+        return sympy.Integer(1) if value == 1.0 else sympy.Float(value)
+
+    def cleaned(poly: sympy.Poly) -> sympy.Expr:
+        largest = max(abs(float(c)) for c in poly.coeffs())
+        return sum((coefficient(c) * sympy.Mul(*[g ** k for g, k in zip(gens, m)])
+                    for m, c in poly.terms() if abs(float(c)) > 1e-9 * largest), sympy.Integer(0))
+
+    return cleaned(p) / cleaned(q)
 
 
 def _real_symbols(n: int) -> Tuple[sympy.Symbol, ...]:

@@ -121,10 +121,13 @@ class SelectionConfig:
         "constants are then refitted on all the member's rows. out_of_bag: the rows other members drew. "
         "Change it for data with no outer region that matters (e.g. a fixed grid).", Holdout.shell)
     alternative_symbols: Optional[str] = _doc(
-        "Operators (Operon symbols, comma-separated; e.g. fmin,fmax for joint limits, clips and contacts) that "
-        "every other search of an output adds to regressor.allowed_symbols; the held-out choice keeps a law "
-        "with them only where it is the smallest within the rule's reach. Set it when a round's log names "
-        "outputs whose laws leave rows they do not describe. null: every search uses allowed_symbols.")
+        "Operators (Operon symbols, comma-separated) that every other search of an output adds to "
+        "regressor.allowed_symbols; the held-out choice keeps a law with them only where it is the smallest "
+        "within the rule's reach, and only where it is defined around the data (no pole, no log of a "
+        "non-positive value, no exp past 50). The default writes rational, exponential and logarithmic laws "
+        "(saturating rates, sigmoids, Arrhenius and Gompertz laws) exactly; add fmin,fmax when a round's log "
+        "names outputs whose laws leave rows they do not describe (joint limits, clips, contacts). null: every "
+        "search uses allowed_symbols.", "div,exp,log")
 
 
 @dataclass

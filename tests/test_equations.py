@@ -81,16 +81,6 @@ def test_constants_the_rows_cannot_tell_from_zero_are_dropped(fitted, law, const
     np.testing.assert_allclose(_values(pruned, rows), target, rtol=0, atol=1e-9 * np.abs(target).max())
 
 
-def test_a_divisor_that_crosses_zero_in_the_planners_box_is_a_pole():
-    from mbrl_symbolic.fitting import has_pole
-
-    box = (np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
-    crossing = Expression((("div",), ("var", 0), ("sub",), ("var", 1), ("const", 0.5)), 2)  # x0 / (x1 - 0.5)
-    outside = Expression((("div",), ("var", 0), ("sub",), ("var", 1), ("const", 3.0)), 2)  # zero at x1 = 3
-    analytic = Expression((("aq",), ("var", 0), ("var", 1)), 2)
-    assert has_pole(crossing, box, seed=0) and not has_pole(outside, box, seed=0) and not has_pole(analytic, box, seed=0)
-
-
 @pytest.mark.parametrize("exponent, nodes", [
     (2.0, [("square",), ("var", 0)]),
     (3.0, [("mul",), ("var", 0), ("square",), ("var", 0)]),

@@ -114,7 +114,7 @@ def test_pooling_gives_every_member_the_law_one_member_found():
         OutputFit(line, [FrontEntry(line, 3)], math.nan) for _ in range(2)]
     own = [(x[m], t[m]) for m in range(3)]
     held_out = [(x[(m + 1) % 3], t[(m + 1) % 3]) for m in range(3)]
-    taken = pool_output(fits, own, held_out, [None] * 3, FitSettings(regressor=None), seed=0)
+    taken = pool_output(fits, own, held_out, [None] * 3, FitSettings(regressor=None))
     assert taken == [1, 2]  # the round then refits their constants on their own rows
     for m, fit in enumerate(fits[1:], start=1):
         assert fit.expression == law and fit.front[-1].expression == law
@@ -140,7 +140,7 @@ def test_paired_se_keeps_a_term_that_a_joint_limit_in_the_shell_hides(rule, chos
     search = OutputFit(law, [FrontEntry(drift, 5), FrontEntry(law, 9)], math.nan)  # a shared search
     fits = [OutputFit(drift, [], math.nan) for _ in range(2)]
     pool_output(fits, [(x[0], t[0])] * 2, [(x[1], t[1])] * 2, [(x[0], t[0])] * 2,
-                FitSettings(regressor=None, selection=SelectionConfig(rule=rule)), seed=0, searched=[search])
+                FitSettings(regressor=None, selection=SelectionConfig(rule=rule)), searched=[search])
     assert rail[1].sum() >= 5
     assert all(fit.expression == {"drift": drift, "law": law}[chosen] for fit in fits)
 
@@ -253,5 +253,6 @@ def test_a_candidate_that_is_not_finite_on_the_rows_it_was_chosen_from_is_passed
     x = np.linspace(-2, 2, 41)[:, None]
     rooted = FrontEntry(parse("sqrt(obs_0) + 1", ["obs_0"]), 3, 0.0, 0.0)  # NaN on the rows below 0
     linear = FrontEntry(parse("0.5*obs_0 + 1", ["obs_0"]), 5, 1.0, 0.1)
-    assert choose([rooted, linear], "best", None, 0, x) is linear
-    assert choose([rooted], "best", None, 0, x) is rooted  # none finite: the rule still picks one
+    with np.errstate(invalid="ignore"):
+        assert choose([rooted, linear], "best", x) is linear
+        assert choose([rooted], "best", x) is None  # none finite: none is chosen (the search then takes the mean)

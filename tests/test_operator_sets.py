@@ -57,7 +57,9 @@ def test_the_searches_of_an_output_take_the_operator_sets_in_turn():
     hinges = {"alternative_symbols": "fmin,fmax"}
     model = SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection=hinges)
     assert model.settings.operator_sets() == (None, SMOOTH + ",fmin,fmax")
-    assert SymbolicEnsemble(2, 2, "cpu", TINY_OPERON).settings.operator_sets() == ()  # the default
+    assert SymbolicEnsemble(2, 2, "cpu", TINY_OPERON).settings.operator_sets() == (None, SMOOTH + ",div,exp,log")
+    assert SymbolicEnsemble(2, 2, "cpu", TINY_OPERON, selection={"alternative_symbols": None}
+                            ).settings.operator_sets() == ()
     with_hinges = {**TINY_OPERON, "allowed_symbols": SMOOTH + ",fmax,fmin"}
     assert SymbolicEnsemble(2, 2, "cpu", with_hinges, selection=hinges).settings.operator_sets() == ()  # nothing to add
 
@@ -82,5 +84,6 @@ def test_a_search_cap_of_one_search_per_output_still_searches_each_operator_set(
     hinges = {"alternative_symbols": "fmin,fmax"}
     model = SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 5}, selection=hinges)
     assert model.settings.shared_searches(7, 5) == 2
-    assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 5}
+    assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 5},
+                            selection={"alternative_symbols": None}
                             ).settings.shared_searches(7, 5) == 1  # without the alternation the cap holds

@@ -84,7 +84,7 @@ def test_release_0_1_names_are_refused_with_the_key_that_replaced_each():
     assert "overrides.symbolic_model_selection was removed in mbrl-symbolic 1.0: set dynamics_model.selection.rule" \
         in str(error.value)
     assert "set dynamics_model.regressor.max_evaluations" in str(error.value)
-    assert "overrides.symbolic_pole_margin was removed in mbrl-symbolic 1.0: the pole check" in str(error.value)
+    assert "overrides.symbolic_pole_margin was removed in mbrl-symbolic 1.0: the check that a law is defined" in str(error.value)
     refuse_release_01_keys({"env": "toy_1d", "trial_length": 10})  # MBRL-lib's own keys pass
 
 
@@ -102,7 +102,7 @@ def test_the_fit_settings_of_a_direct_caller_are_the_shipped_models():
     model = SymbolicEnsemble(3, 2, "cpu", TINY_OPERON, variables={"learned_rewards": False}).settings
     for group in ("budget", "selection", "reuse", "noise"):
         assert getattr(direct, group) == getattr(model, group), group
-    fields = ("pool", "refit_candidates", "shell_fraction", "pole_margin", "reward_over_next_state", "threads")
+    fields = ("pool", "refit_candidates", "shell_fraction", "reward_over_next_state", "threads")
     assert all(getattr(direct, f) == getattr(model, f) for f in fields)
 
 

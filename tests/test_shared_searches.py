@@ -10,7 +10,7 @@ from conftest import TINY_OPERON
 from mbrl_symbolic import ConfigError, SymbolicEnsemble
 from mbrl_symbolic.backends import SerialBackend
 from mbrl_symbolic.fitting import FitSettings, canonical_rows, fit_round, mse
-from mbrl_symbolic.settings import BudgetConfig, NoiseConfig
+from mbrl_symbolic.settings import BudgetConfig, NoiseConfig, SelectionConfig
 
 
 class RecordingBackend(SerialBackend):
@@ -34,6 +34,9 @@ def _data(members=3, n=200, seed=0):
 
 
 def _settings(**kwargs):
+    # One operator set, so that the searches per output are the cap's share alone (test_operator_sets.py
+    # covers the alternation).
+    kwargs.setdefault("selection", SelectionConfig(alternative_symbols=None))
     return FitSettings(regressor=OmegaConf.create({**TINY_OPERON, "n_threads": 1}), observations=2, **kwargs)
 
 
@@ -91,13 +94,17 @@ def test_noise_models_are_fitted_on_the_residuals_of_the_final_laws():
 
 
 def test_the_search_cap_gives_each_output_its_share_of_shared_searches(caplog):
+    one_set = {"alternative_symbols": None}
     with caplog.at_level("INFO"):
-        model = SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 18})
+        model = SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 18},
+                                 selection=one_set)
     assert model.settings.shared_searches(7, 5) == 3
-    assert SymbolicEnsemble(4, 2, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 18}
+    assert SymbolicEnsemble(4, 2, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 18}, selection=one_set
                             ).settings.shared_searches(7, 2) is None  # 14 searches: the members search their own rows
-    assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 2}
+    assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 2}, selection=one_set
                             ).settings.shared_searches(7, 5) == 1
+    assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, ensemble_size=7, budget={"max_searches": 2}
+                            ).settings.shared_searches(7, 5) == 2  # the default's two operator sets: one search each
     assert SymbolicEnsemble(5, 5, "cpu", TINY_OPERON, budget={"max_searches": None}).settings.shared_searches(7, 5) is None
 
 

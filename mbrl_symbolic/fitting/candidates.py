@@ -1,7 +1,7 @@
 """Candidates of a search as the fit judges them: their values and errors on rows, their compact
-canonical form, the pole check, and the one choice among them that searches and pooling share."""
+canonical form, and the one choice among them that searches and pooling share."""
 import math
-from typing import Optional, Sequence, Tuple
+from typing import Optional, Sequence
 
 import numpy as np
 import torch
@@ -11,10 +11,8 @@ from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression, ExpressionError
 from mbrl_symbolic.front import FrontEntry, select_from_front
 
+from .domain import fault, region
 from .rows import Rows
-
-Box = Tuple[np.ndarray, np.ndarray]
-
 
 def values(expr: Expression, rows: np.ndarray) -> np.ndarray:
     """``expr`` on the rows ``rows`` (M, D), in double precision: (M,)."""
@@ -37,43 +35,21 @@ def squared_errors(candidates: Sequence[FrontEntry], rows: Rows) -> np.ndarray:
     return np.where(np.isfinite(errors), errors, np.inf)
 
 
-def pole_box(rows: np.ndarray, margin: Optional[float]) -> Optional[Box]:
-    """The box of ``rows`` (N, D) widened by ``margin`` of its width on each side, where the planner
-    may sample; None without a margin (no pole check)."""
-    if margin is None:
-        return None
-    low, high = rows.min(axis=0), rows.max(axis=0)
-    return low - margin * (high - low), high + margin * (high - low)
-
-
-def has_pole(expr: Expression, box: Box, seed: int, samples: int = 4096) -> bool:
-    """Whether a divisor of ``expr`` changes sign or comes within 1e-6 of its own scale of zero
-    at ``samples`` uniform points of ``box`` (low (D,), high (D,)): a pole where the planner may
-    sample."""
-    denominators = expr.denominators()
-    if not denominators:
-        return False
-    points = np.random.default_rng(seed).uniform(box[0], box[1], (samples, len(box[0])))
-    for d in denominators:
-        v = values(d, points)
-        scale = np.nanmax(np.abs(v), initial=0.0)
-        if not np.isfinite(v).all() or (v.min() < 0 < v.max()) or np.abs(v).min() <= 1e-6 * scale:
-            return True
-    return False
-
-
-def choose(candidates: Sequence[FrontEntry], rule: str, box: Optional[Box], seed: int, seen: np.ndarray,
-           rows: Optional[Rows] = None, errors: Optional[np.ndarray] = None) -> FrontEntry:
+def choose(candidates: Sequence[FrontEntry], rule: str, seen: np.ndarray, rows: Optional[Rows] = None,
+           errors: Optional[np.ndarray] = None) -> Optional[FrontEntry]:
     """The candidate that ``rule`` (:func:`~mbrl_symbolic.front.select_from_front`) picks among
-    ``candidates`` that are finite on the rows ``seen`` (N, D) and have no pole in ``box`` (all of
-    them where none is, or without a box), smallest first. ``paired_se`` compares the candidates
-    row by row: on their squared ``errors`` (candidates, N) where given, else on the held-out
-    ``rows``, where each candidate is then scored again."""
+    ``candidates`` that are finite on the rows ``seen`` (N, D) and defined on the region around
+    them (:mod:`.domain`), smallest first. ``paired_se`` compares the candidates row by row: on
+    their squared ``errors`` (candidates, N) where given, else on the held-out ``rows``, where each
+    candidate is then scored again. None when no candidate is finite and defined there.
+    """
     order = sorted(range(len(candidates)), key=lambda i: (candidates[i].size, candidates[i].error))
+    where = region(seen)
     with np.errstate(all="ignore"):  # a law that a clock-stopped search left NaN on its own rows
-        order = [i for i in order if np.isfinite(values(candidates[i].expression, seen)).all()] or order
-    if box is not None:
-        order = [i for i in order if not has_pole(candidates[i].expression, box, seed)] or order
+        order = [i for i in order if np.isfinite(values(candidates[i].expression, seen)).all()
+                 and not fault(candidates[i].expression, where)]
+    if not order:
+        return None
     shown = [candidates[i] for i in order]
     if rule == "paired_se" and errors is None and rows is not None:
         errors = squared_errors(shown, rows)

@@ -8,6 +8,7 @@ from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression
 
 from .candidates import compact, values
+from .domain import fault, region
 
 
 # Huber's threshold in robust standard deviations of a law's residuals: at 3 it keeps 99.96 % of
@@ -54,7 +55,9 @@ def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expressio
     A few rows that the law cannot describe, such as a joint limit's or a contact's, then no longer
     pull its constants away from the rows it does describe (under squares, InvertedPendulum's 3-7 %
     of rows at its rail made a linear velocity law's error on the others 90-22,000x larger:
-    docs/results.md section 24); where every residual is within the scale, the fit is least squares."""
+    docs/results.md section 24); where every residual is within the scale, the fit is least squares.
+    Refitted constants that leave the law undefined somewhere around the rows (:mod:`.domain`)
+    are not taken."""
     k = len(expr.constants)
     if k == 0 or len(t) < 1:
         return expr
@@ -102,7 +105,11 @@ def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expressio
     after = residual(fit.x)
     if not np.isfinite(after).all() or loss(after) >= loss(before):
         return expr
-    return expr.with_constants(fit.x.tolist())
+    refitted = expr.with_constants(fit.x.tolist())
+    # Constants that move a pole (or a log's zero) into the region around the rows are not taken.
+    if fault(refitted, region(x)) and not fault(expr, region(x)):
+        return expr
+    return refitted
 
 
 def without_negligible_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expression:

@@ -17,7 +17,8 @@ from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.front import FrontEntry
 from mbrl_symbolic.regressors import build, fitted_expression
 
-from .candidates import choose, compact, mse, pole_box, values
+from .candidates import choose, compact, mse, values
+from .domain import fault, region
 from .constants import refit_constants, without_negligible_constants
 from .noise_model import fit_noise
 from .rows import Rows, subsample
@@ -96,8 +97,8 @@ def search(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: in
     standardised; its candidates (``front_``) in raw inputs and compact canonical form (with
     ``settings.refit_candidates`` and held-out rows, constants refitted and scored again), the
     user's seed expressions for this output among them, one chosen by ``selection.rule`` on the
-    sizes a reader sees, passing over candidates with poles; constants refitted on all rows
-    where the search saw a sample."""
+    sizes a reader sees, passing over candidates that are not defined around the rows
+    (:mod:`.domain`); constants refitted on all rows where the search saw a sample."""
     t_mean, t_std = float(t.mean()), float(t.std())
     if len(t) < 2 or t_std <= 1e-12 * max(1.0, abs(t_mean)):
         constant = Expression.constant(t_mean, x.shape[1])
@@ -128,7 +129,13 @@ def search(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: in
         for entry in front:
             entry.size = size(entry.expression)
         front.sort(key=lambda e: (e.size, e.error))
-        expr = choose(front, settings.rule, pole_box(check, settings.pole_margin), random_state, check, val).expression
+        chosen = choose(front, settings.rule, check, val)
+        if chosen is None:  # no candidate is defined around the rows: the mean is
+            log.warning("no candidate of %d is finite and defined around the rows: the law is the target's mean",
+                        len(front))
+            chosen = FrontEntry(Expression.constant(t_mean, x.shape[1]), 1)
+            front.append(chosen)
+        expr = chosen.expression
     else:
         expr = raw(fitted_expression(estimator))
         front = [FrontEntry(expr, size(expr))]
@@ -190,6 +197,8 @@ def reuse(expr: Expression, error: float, x: np.ndarray, t: np.ndarray, held_out
     if not len(held_out[1]) or not math.isfinite(error):
         return None
     refitted = refit_constants(expr, x, t)
+    if fault(refitted, region(np.concatenate([x, held_out[0]]))):  # the new rows reach its pole: search anew
+        return None
     new_error = mse(refitted, held_out)
     if new_error <= (1 + tolerance) * error + 1e-12 * float(np.var(t)):
         return OutputFit(refitted, [FrontEntry(refitted, size(refitted), new_error)], new_error, reused=True,

@@ -16,26 +16,25 @@ import numpy as np
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.front import FrontEntry
 
-from .candidates import choose, mse, pole_box, squared_errors
+from .candidates import choose, mse, squared_errors
 from .output import OutputFit
 from .rows import Rows
 from .settings import FitSettings
 
 
 def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequence[Rows],
-                inside: Sequence[Optional[Rows]], settings: FitSettings, seed: int,
-                searched: Sequence[OutputFit] = ()) -> List[int]:
+                inside: Sequence[Optional[Rows]], settings: FitSettings, searched: Sequence[OutputFit] = ()) -> List[int]:
     """Rechooses one output's expression of every member among all members' candidates.
 
     Args:
         fits: per member, its fit of this output (changed in place where another member's
             candidate wins: expression, errors, and that candidate appended to its front; its
             constants are still the other member's, for the round to refit).
-        own: per member, all its rows ``(x (N, D), t (N,))``, for the pole check's box.
+        own: per member, all its rows ``(x (N, D), t (N,))``, around which a law must be defined
+            (:mod:`.domain`).
         held_out: per member, the rows it chooses on (its shell, or its out-of-bag rows).
         inside: per member, its out-of-bag rows inside the shell (None: ``held_out`` are those).
-        settings: the round's settings (``selection.rule``, ``pole_margin``).
-        seed: seeds the pole check.
+        settings: the round's settings (``selection.rule``).
         searched: fits of searches no member owns (shared searches), whose candidates join the
             pool; a member with an empty front takes its choice among them and shows them all,
             scored on its held-out rows, as its front.
@@ -62,8 +61,11 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
         entries, errors = scored[id(x_val)]
         shown = sorted(entries, key=lambda c: (c.size, c.error))
         seen = np.concatenate([own[m][0], x_val])
-        chosen = choose(entries, settings.rule, pole_box(seen, settings.pole_margin), seed, seen, errors=errors)
-        if fit.front and _key(chosen.expression) in {_key(e.expression) for e in fit.front}:
+        chosen = choose(entries, settings.rule, seen, errors=errors)
+        if chosen is None and not fit.front:  # nothing of the shared searches is defined around the rows
+            constant = Expression.constant(float(np.mean(own[m][1])), own[m][0].shape[1])
+            chosen = FrontEntry.scored(constant, 1, (float(np.mean(own[m][1])) - t_val) ** 2)
+        if chosen is None or fit.front and _key(chosen.expression) in {_key(e.expression) for e in fit.front}:
             continue  # its own candidate: the member's own choice on the same rows stands
         changed.append(m)
         fit.expression = chosen.expression

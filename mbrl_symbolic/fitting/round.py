@@ -185,8 +185,7 @@ class _Round:
                     choose_on, within = [self.column(r, o) for r in self.inside], [None] * self.members
                 else:  # one object for all members, which pooling scores once
                     choose_on, within = [self.column(self.shell, o)] * self.members, [self.column(r, o) for r in self.inside]
-                members = pool_output([row[o] for row in self.fits], own, choose_on, within, s,
-                                      fit_seed(self.seed, self.members, o, self.round_index), self.searched[o])
+                members = pool_output([row[o] for row in self.fits], own, choose_on, within, s, self.searched[o])
                 refit.update((m, o) for m in members)
                 taken += len(members)
                 for m in members if self.searched[o] else ():  # the shared searches' time, spread over their members

@@ -36,8 +36,6 @@ class FitSettings:
         refit_candidates: every candidate's constants are refitted on its search's rows before
             the choice, and constants it cannot tell from zero removed (docs/results.md section 23).
         shell_fraction: the fraction of the distinct rows that form the held-out shell.
-        pole_margin: with ``div`` among the symbols, candidates with a divisor that vanishes in
-            the data's box widened by this fraction of its width are passed over; None: kept.
         reward_over_next_state: a learned reward is searched over the next observation as well
             as the inputs, and each member's dynamics laws are put in for it (where
             ``observations`` says the raw observation leads the inputs).
@@ -58,14 +56,12 @@ class FitSettings:
     pool: bool = True
     refit_candidates: bool = True
     shell_fraction: float = 0.2
-    pole_margin: Optional[float] = 0.5
     reward_over_next_state: bool = True
 
     def __post_init__(self):
         if isinstance(self.regressor, dict):  # a plain mapping, as a direct caller may give
             object.__setattr__(self, "regressor", omegaconf.OmegaConf.create(self.regressor))
         check_number("shell_fraction", self.shell_fraction, low=0, high=1, strict=True, strict_high=True)
-        check_number("pole_margin", self.pole_margin, low=0, optional=True)
         check_number("threads", self.threads, low=1, integer=True)
 
     @property
