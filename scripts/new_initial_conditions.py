@@ -66,6 +66,8 @@ def measure(cfg) -> dict:
     # The fit's own settings, as the model holds them: pooling is no longer a user's key.
     settings = model.model.settings
     name = Holdout(settings.selection.holdout).value + (" + pool" if settings.pool else "")
+    if settings.operator_sets():  # the operators every other search adds
+        name += " + " + (settings.selection.alternative_symbols or "")
     system = _systems.SYSTEMS[m.system]
     return {"system": m.system, "field": system.field, "law": system.law, "seed": seed, "selection": name,
             "r2_same_start": same, "r2_new_start": new, "holds_same_start": same >= m.holds,
@@ -74,7 +76,8 @@ def measure(cfg) -> dict:
 
 def summarise(rows: List[Dict], out: pathlib.Path) -> None:
     """``new_initial_conditions_summary.md``: per system and selection (``selection.holdout``, with
-    `` + pool`` where the fit pools the members' candidates, ``FitSettings.pool``), R^2 median
+    `` + pool`` where the fit pools the members' candidates, ``FitSettings.pool``, and the
+    ``selection.alternative_symbols`` every other search adds), R^2 median
     [min, max] over seeds from each start, how many rollouts hold (R^2 >= ``measure.holds``) and
     the round's seconds; then the rollouts that hold per field, per kind of law and in all."""
     table = []

@@ -11,7 +11,7 @@ from mbrl_symbolic.evaluation import compile_expression
 from mbrl_symbolic.expression import Expression, ExpressionError
 from mbrl_symbolic.front import FrontEntry, select_from_front
 
-from .domain import fault, region
+from .domain import Region, fault, region
 from .rows import Rows
 
 def values(expr: Expression, rows: np.ndarray) -> np.ndarray:
@@ -36,15 +36,15 @@ def squared_errors(candidates: Sequence[FrontEntry], rows: Rows) -> np.ndarray:
 
 
 def choose(candidates: Sequence[FrontEntry], rule: str, seen: np.ndarray, rows: Optional[Rows] = None,
-           errors: Optional[np.ndarray] = None) -> Optional[FrontEntry]:
+           errors: Optional[np.ndarray] = None, where: Optional[Region] = None) -> Optional[FrontEntry]:
     """The candidate that ``rule`` (:func:`~mbrl_symbolic.front.select_from_front`) picks among
     ``candidates`` that are finite on the rows ``seen`` (N, D) and defined on the region around
-    them (:mod:`.domain`), smallest first. ``paired_se`` compares the candidates row by row: on
+    them (:mod:`.domain`; ``where`` if given), smallest first. ``paired_se`` compares the candidates row by row: on
     their squared ``errors`` (candidates, N) where given, else on the held-out ``rows``, where each
     candidate is then scored again. None when no candidate is finite and defined there.
     """
     order = sorted(range(len(candidates)), key=lambda i: (candidates[i].size, candidates[i].error))
-    where = region(seen)
+    where = region(seen) if where is None else where
     with np.errstate(all="ignore"):  # a law that a clock-stopped search left NaN on its own rows
         order = [i for i in order if np.isfinite(values(candidates[i].expression, seen)).all()
                  and not fault(candidates[i].expression, where)]

@@ -14,6 +14,7 @@ Beyond the region nothing is checked: a rollout that leaves it still meets the g
 the planner (:class:`~mbrl_symbolic.evaluation.guard.OutputGuard`), which replaces a non-finite
 prediction by the output's fallback and counts it.
 """
+import functools
 import math
 from typing import Tuple
 
@@ -51,6 +52,12 @@ def fault(expr: Expression, where: Region) -> bool:
     """Whether ``expr`` may fault (see the module docstring) somewhere in the box ``where``."""
     if not PARTIAL.intersection(node[0] for node in expr.nodes):
         return False
+    return _fault(expr, tuple(map(float, where[0])), tuple(map(float, where[1])))
+
+
+@functools.lru_cache(maxsize=4096)  # pooling asks it of every candidate for every member
+def _fault(expr: Expression, low_end: Tuple[float, ...], high_end: Tuple[float, ...]) -> bool:
+    where = np.array(low_end), np.array(high_end)
     used = sorted({int(node[1]) for node in expr.nodes if node[0] == "var"})
     low, high = where[0][None, :].copy(), where[1][None, :].copy()
     boxes = 1

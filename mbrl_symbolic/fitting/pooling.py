@@ -17,6 +17,7 @@ from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.front import FrontEntry
 
 from .candidates import choose, mse, squared_errors
+from .domain import region
 from .output import OutputFit
 from .rows import Rows
 from .settings import FitSettings
@@ -50,6 +51,9 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
                 seen.add(_key(entry.expression))
                 pool.append(entry)
     changed, scored = [], {}  # members that choose on the same rows (the shell) score the pool once
+    # One region for every member (their rows are draws of the same rows), so that each candidate's
+    # interval check runs once (domain.fault's cache).
+    where = region(np.concatenate([x for x, _ in own] + [x for x, _ in held_out]))
     for m, fit in enumerate(fits):
         x_val, t_val = held_out[m]
         if len(t_val) < 3 or fit.reused:
@@ -61,7 +65,7 @@ def pool_output(fits: Sequence[OutputFit], own: Sequence[Rows], held_out: Sequen
         entries, errors = scored[id(x_val)]
         shown = sorted(entries, key=lambda c: (c.size, c.error))
         seen = np.concatenate([own[m][0], x_val])
-        chosen = choose(entries, settings.rule, seen, errors=errors)
+        chosen = choose(entries, settings.rule, seen, errors=errors, where=where)
         if chosen is None and not fit.front:  # nothing of the shared searches is defined around the rows
             constant = Expression.constant(float(np.mean(own[m][1])), own[m][0].shape[1])
             chosen = FrontEntry.scored(constant, 1, (float(np.mean(own[m][1])) - t_val) ** 2)
