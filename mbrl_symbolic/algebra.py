@@ -5,6 +5,7 @@ from typing import Callable, Dict, List, Sequence, Tuple
 
 import sympy
 from sympy.codegen.cfunctions import log1p
+from sympy.polys.polyerrors import BasePolynomialError
 
 from mbrl_symbolic.expression import BASE, BINARY, POWERS, UNARY, Expression, ExpressionError, Node
 
@@ -215,11 +216,14 @@ def _rational_form(form: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> sympy.E
     ``cancel``, which treats any other function as a variable), scaled so that ``q``'s leading
     coefficient is 1, as a textbook writes ``V x / (K + x)``; coefficients below 1e-9 of their
     polynomial's largest (a search's round-off) are dropped."""
-    numerator, denominator = sympy.fraction(sympy.cancel(sympy.together(form)))
-    if denominator.is_number:
+    try:
+        numerator, denominator = sympy.fraction(sympy.cancel(sympy.together(form)))
+        if denominator.is_number:
+            return form
+        gens = [g for g in sympy.Poly(denominator * numerator).gens]
+        p, q = sympy.Poly(numerator, *gens), sympy.Poly(denominator, *gens)
+    except BasePolynomialError:  # e.g. generators that hold each other: exp(1/sqrt(x^2 + 1)) and x
         return form
-    gens = [g for g in sympy.Poly(denominator * numerator).gens]
-    p, q = sympy.Poly(numerator, *gens), sympy.Poly(denominator, *gens)
     lead = q.LC()
 
     def coefficient(c: sympy.Expr) -> sympy.Expr:

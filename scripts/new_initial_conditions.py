@@ -69,9 +69,13 @@ def measure(cfg) -> dict:
     if settings.operator_sets():  # the operators every other search adds
         name += " + " + (settings.selection.alternative_symbols or "")
     system = _systems.SYSTEMS[m.system]
+    # The operators of the elites' laws, to count the laws written with a division, exp or log.
+    ens = model.model
+    operators = sorted({node[0] for e in ens.elite_models for law in ens.expressions()[e] for node in law.nodes}
+                       - {"var", "const"})
     return {"system": m.system, "field": system.field, "law": system.law, "seed": seed, "selection": name,
             "r2_same_start": same, "r2_new_start": new, "holds_same_start": same >= m.holds,
-            "holds_new_start": new >= m.holds, "train_s": round(train_s, 1)}
+            "holds_new_start": new >= m.holds, "train_s": round(train_s, 1), "law_operators": operators}
 
 
 def summarise(rows: List[Dict], out: pathlib.Path) -> None:
@@ -79,7 +83,9 @@ def summarise(rows: List[Dict], out: pathlib.Path) -> None:
     `` + pool`` where the fit pools the members' candidates, ``FitSettings.pool``, and the
     ``selection.alternative_symbols`` every other search adds), R^2 median
     [min, max] over seeds from each start, how many rollouts hold (R^2 >= ``measure.holds``) and
-    the round's seconds; then the rollouts that hold per field, per kind of law and in all."""
+    the round's seconds, and for a rational, exponential or logarithmic law the seeds whose elites'
+    laws use its operator (``div``, ``exp``, ``log``); then the rollouts that hold per field, per
+    kind of law and in all."""
     table = []
     for system in sorted({r["system"] for r in rows}):
         for holdout in sorted({r["selection"] for r in rows}):
@@ -87,11 +93,13 @@ def summarise(rows: List[Dict], out: pathlib.Path) -> None:
             if not sel:
                 continue
             held = [sum(r[k] for r in sel) for k in ("holds_same_start", "holds_new_start")]
+            own = {"rational": "div", "exponential": "exp", "logarithmic": "log"}.get(sel[0].get("law", ""))
+            written = f"{sum(own in r.get('law_operators', []) for r in sel)}/{len(sel)}" if own else ""
             table.append([system, sel[0].get("field", ""), sel[0].get("law", ""), holdout,
                           _common.median_range([r["r2_same_start"] for r in sel], "{:.3f}"),
                           _common.median_range([r["r2_new_start"] for r in sel], "{:.3f}"),
                           f"{held[0]}/{len(sel)}", f"{held[1]}/{len(sel)}",
-                          _common.median_range([r["train_s"] for r in sel], "{:.0f}")])
+                          _common.median_range([r["train_s"] for r in sel], "{:.0f}"), written])
     for key in ("field", "law", None):
         for value in sorted({r.get(key, "") for r in rows}) if key else ["all"]:
             for holdout in sorted({r["selection"] for r in rows}):
@@ -99,9 +107,9 @@ def summarise(rows: List[Dict], out: pathlib.Path) -> None:
                 if sel:
                     held = [sum(r[k] for r in sel) for k in ("holds_same_start", "holds_new_start")]
                     table.append([f"**{value}**", "", "", holdout, "", "", f"{held[0]}/{len(sel)}",
-                                  f"{held[1]}/{len(sel)}", f"mean {np.mean([r['train_s'] for r in sel]):.1f}"])
+                                  f"{held[1]}/{len(sel)}", f"mean {np.mean([r['train_s'] for r in sel]):.1f}", ""])
     header = ["system", "field", "law", "selection", "R^2 from the training start", "R^2 from a new start",
-              "hold (training start)", "hold (new start)", "round (s)"]
+              "hold (training start)", "hold (new start)", "round (s)", "laws with its operator"]
     text = _common.markdown_table(header, table)
     (out / "new_initial_conditions_summary.md").write_text(text)
     print(text)

@@ -28,16 +28,18 @@ def test_new_initial_conditions_scores_both_starts_of_each_system_and_selection(
                                              "dynamics_model.selection.holdout=shell,out_of_bag", f"measure.out={out}",
                                              f"root_dir={tmp_path / 'exp'}", *TINY_SYMBOLIC], tmp_path)
     table = sweep_rows(out)
+    named = "+ pool + div,exp,log"  # pooled candidates, and the default's operators in every other search
     assert sorted((r["system"], r["selection"]) for r in table) == [
-        ("pendulum", "out_of_bag + pool"), ("pendulum", "shell + pool"), ("spring", "out_of_bag + pool"),
-        ("spring", "shell + pool")]
+        ("pendulum", f"out_of_bag {named}"), ("pendulum", f"shell {named}"), ("spring", f"out_of_bag {named}"),
+        ("spring", f"shell {named}")]
     for r in table:
         assert r["r2_same_start"] <= 1 and r["r2_new_start"] <= 1
         assert r["holds_new_start"] == (r["r2_new_start"] >= 0.9)
     spring = [r for r in table if r["system"] == "spring"]
     assert all(r["holds_same_start"] and r["holds_new_start"] for r in spring), spring  # a linear law extrapolates
     summary = (out / "new_initial_conditions_summary.md").read_text()
-    assert summary.count("| spring |") == 2 and "| **all** | shell + pool |" in summary
+    assert summary.count("| spring |") == 2 and f"| **all** |  |  | shell {named} |" in summary
+    assert "| **physics** |" in summary and "| **trigonometric** |" in summary  # the totals per field and law
 
 
 def test_second_round_times_both_rounds_and_counts_the_laws_kept(tmp_path):
