@@ -187,14 +187,15 @@ def simplified(expr: Expression) -> Expression:
     """``expr`` through sympy's canonical form: constant sub-trees folded, sums and products
     flattened, numbers distributed over sums (e.g. a standardised input ``w * (x - m) / s``
     becomes ``c * x + d``), so that the node count is the one a reader sees. Where it divides,
-    its rational normal form is tried too (:func:`_rational_form`: ``1.5 x / (x + 0.8)`` rather
+    as a rational function of the inputs, its normal form is tried too (:func:`_rational_form`: ``1.5 x / (x + 0.8)`` rather
     than ``-2.75 (2.57 - 0.92 x) / (7.57 x + 6.06) + 1.17``); the smaller wins. Returns ``expr``
     itself when no form has a node form or is smaller."""
     symbols = _real_symbols(expr.n_inputs)
     best = expr
     try:
         form = to_sympy(expr, symbols, real=True)
-        forms = [form] + ([_rational_form(form, symbols)] if form.has(sympy.Pow) and _divides(form) else [])
+        rational = _divides(form) and form.is_rational_function(*symbols)  # cancel is slow beyond polynomials
+        forms = [form] + ([_rational_form(form, symbols)] if rational else [])
     except (ExpressionError, RecursionError, ArithmeticError, TypeError, ValueError):  # the last three: sympy's
         return expr
     for candidate in forms:

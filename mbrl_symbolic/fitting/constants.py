@@ -46,10 +46,11 @@ def undescribed_fraction(expr: Expression, x: np.ndarray, t: np.ndarray) -> floa
     return len(beyond) / len(residuals) if float(beyond @ beyond) >= KINK_SHARE * total_sq else 0.0
 
 
-def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expression:
+def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray, max_evaluations: int = 50) -> Expression:
     """``expr`` with its constants refitted to ``t`` (N,) on ``x`` (N, D), or ``expr`` itself when
     that does not lower the loss or leaves a non-finite prediction. The loss is Huber's (scipy's
-    trust-region reflective least squares from the current values, at most 50 evaluations): squared
+    trust-region reflective least squares from the current values, at most ``max_evaluations``
+    evaluations of the residuals): squared
     for residuals up to ``HUBER_SCALE`` robust standard deviations of ``expr``'s own residuals
     (1.4826 x their median absolute value, at least ``HUBER_FLOOR`` of the target's), linear beyond.
     A few rows that the law cannot describe, such as a joint limit's or a contact's, then no longer
@@ -98,7 +99,8 @@ def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray) -> Expressio
         # where it does not (each step costs a Jacobian of all rows). Trust-region reflective, not
         # "lm": scipy 1.17's MINPACK gives other steps from the same residuals and Jacobian from
         # one call to the next, so on an ill-conditioned law the same rows gave other constants.
-        fit = scipy.optimize.least_squares(residual, start, jac=jacobian, method="trf", max_nfev=50, loss="huber",
+        fit = scipy.optimize.least_squares(residual, start, jac=jacobian, method="trf", max_nfev=max_evaluations,
+                                           loss="huber",
                                            f_scale=scale)
     except (ValueError, np.linalg.LinAlgError):
         return expr

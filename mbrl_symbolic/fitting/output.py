@@ -25,6 +25,7 @@ from .rows import Rows, subsample
 from .settings import FitSettings
 
 log = logging.getLogger(__name__)
+CANDIDATE_REFIT_EVALUATIONS = 12
 
 
 @dataclass
@@ -115,9 +116,12 @@ def search(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: in
         # and the chosen law's constants are refitted anyway: each candidate is judged refitted,
         # without the constants its rows cannot tell from zero (here, so that the members that
         # choose it share its form).
+        # A few steps tell the candidates apart (the chosen one is refitted in full on all rows
+        # after the choice); the full 50 on every candidate cost a round as much as its search.
         front = [FrontEntry.scored(refitted, 0, (values(refitted, val[0]) - val[1]) ** 2, e.criteria)
                  for e in front
-                 for refitted in [without_negligible_constants(refit_constants(e.expression, x_s, t_s), x_s, t_s)]]
+                 for refitted in [without_negligible_constants(
+                     refit_constants(e.expression, x_s, t_s, CANDIDATE_REFIT_EVALUATIONS), x_s, t_s)]]
     seeds = settings.seeds[output] if output < len(settings.seeds) else ()
     if seeds and not front:  # a regressor without candidates: its own result is one
         front = [FrontEntry(raw(fitted_expression(estimator)), 0)]
