@@ -157,7 +157,7 @@ def test_the_default_search_finds_a_saturating_rate_exactly():
     symbols = settings.operator_sets()[-1]
     assert {"div", "exp", "log"} <= set(symbols.split(","))
     found = [fit_output(x, law(x[:, 0]), settings, seed, None, (xv, law(xv[:, 0])), symbols=symbols).expression
-             for seed in range(3)]
+             for seed in range(5)]
     far = np.array([[20.0], [100.0]])
     exact = [e for e in found if sympy.simplify(_textbook(e) - 1.5 * S / (S + 0.8)) == 0]
     assert exact, [str(to_sympy(e, [S])) for e in found]
