@@ -242,7 +242,7 @@ def test_a_sweep_over_models_shrinks_the_symbolic_searches_only():
     tiny = ("++symbolic_search.population_size=60", "++symbolic_search.row_evaluations=5e5")
     regressor = plugin_cfg(*tiny).dynamics_model.regressor
     assert regressor.population_size == 60 and regressor.row_evaluations == 5e5
-    assert plugin_cfg().dynamics_model.regressor.row_evaluations == 1e8
+    assert plugin_cfg().dynamics_model.regressor.row_evaluations == 2e8
     assert "regressor" not in plugin_cfg("dynamics_model=mlp", *tiny).dynamics_model
     cfg = plugin_cfg("++symbolic_search.max_evaluations=3000")  # a key no search reads: refused, not ignored
     env, *_ = mbrl.util.env.EnvHandler.make_env(cfg)

@@ -15,7 +15,7 @@ objectives: [r2, length]
 # OperonRegressor's chunks, patience and retries). A run that also trains other models (a sweep
 # over dynamics_model) shrinks every symbolic search with top-level keys that those models do not
 # read: ++symbolic_search.row_evaluations=5e5 ++symbolic_search.population_size=60
-row_evaluations: ${oc.select:symbolic_search.row_evaluations,1e8}
+row_evaluations: ${oc.select:symbolic_search.row_evaluations,2e8}
 population_size: ${oc.select:symbolic_search.population_size,1000}
 optimizer_iterations: 5
 max_length: 40

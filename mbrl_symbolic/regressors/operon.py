@@ -67,7 +67,7 @@ class OperonRegressor:
             ``n_threads``...).
     """
 
-    def __init__(self, row_evaluations: Optional[float] = 1e8, max_evaluations: int = 1_000_000, chunks: int = 8,
+    def __init__(self, row_evaluations: Optional[float] = 2e8, max_evaluations: int = 1_000_000, chunks: int = 8,
                  patience: int = 1, retry_r2: float = 0.999, retry_factor: float = 2.0, max_time: Optional[int] = None,
                  random_state: Optional[int] = None, **operon: Any):
         self.row_evaluations = row_evaluations
