@@ -42,6 +42,18 @@ def test_new_initial_conditions_scores_both_starts_of_each_system_and_selection(
     assert "| **physics** |" in summary and "| **trigonometric** |" in summary  # the totals per field and law
 
 
+def test_operator_cost_times_each_operator_set_against_the_smooth_set_on_the_same_rows(tmp_path):
+    out = tmp_path / "out"
+    run_script("operator_cost.py", ["-m", "seed=0", "measure.system=spring", "measure.steps=40",
+                                    "measure.extra=none,div", f"measure.out={out}", f"root_dir={tmp_path / 'exp'}",
+                                    *TINY_SYMBOLIC], tmp_path)
+    table = sweep_rows(out)
+    assert sorted((r["extra"], r["output"]) for r in table) == [("div", 0), ("div", 1), ("none", 0), ("none", 1)]
+    assert all(r["seconds"] > 0 and r["heldout_nmse"] >= 0 and r["nodes"] >= 1 for r in table)
+    summary = (out / "operator_cost_summary.md").read_text().splitlines()
+    assert summary[2].startswith("| none | 2 |") and "| 1.00 |" in summary[2] and summary[3].startswith("| div | 2 |")
+
+
 def test_second_round_times_both_rounds_and_counts_the_laws_kept(tmp_path):
     out = tmp_path / "out"
     run_script("second_round.py", ["-m", "seed=0", "measure.first=30", "measure.more=30", f"measure.out={out}",
