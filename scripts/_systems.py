@@ -267,8 +267,11 @@ def rk4(f: Callable[[np.ndarray], np.ndarray], s: np.ndarray, dt: float, substep
     return s
 
 
-if __name__ == "__main__":  # the names to sweep: `measure.system=$(python scripts/_systems.py)`, or `... six`
-    import sys
+if __name__ == "__main__":  # the names to sweep: `measure.system=$(python scripts/_systems.py)`, `... six` for
+    import sys  # release 1.0's six, `... beyond` for the rational, exponential and logarithmic laws
 
-    names = list(SYSTEMS)[:6] if sys.argv[1:] == ["six"] else list(SYSTEMS)
+    beyond = {"rational", "exponential", "logarithmic"}
+    which = sys.argv[1:]
+    names = (list(SYSTEMS)[:6] if which == ["six"] else [n for n, s in SYSTEMS.items() if s.law in beyond]
+             if which == ["beyond"] else list(SYSTEMS))
     print(",".join(names))

@@ -1,7 +1,10 @@
 """The model studies (noise, laws beyond the data) at a tiny, CI-sized configuration."""
+import subprocess
+import sys
+
 import numpy as np
 
-from scripts_support import TINY, TINY_CEM, TINY_SYMBOLIC, run_script, sweep_rows
+from scripts_support import SCRIPTS, TINY, TINY_CEM, TINY_SYMBOLIC, run_script, sweep_rows
 
 
 def test_noise_scores_calibration_and_runs_pets(tmp_path):
@@ -52,6 +55,32 @@ def test_operator_cost_times_each_operator_set_against_the_smooth_set_on_the_sam
     assert all(r["seconds"] > 0 and r["heldout_nmse"] >= 0 and r["nodes"] >= 1 for r in table)
     summary = (out / "operator_cost_summary.md").read_text().splitlines()
     assert summary[2].startswith("| none | 2 |") and "| 1.00 |" in summary[2] and summary[3].startswith("| div | 2 |")
+
+
+def test_textbook_laws_compares_each_printed_law_with_the_odes_own(tmp_path):
+    out = tmp_path / "out"
+    run_script("textbook_laws.py", ["-m", "seed=0", "measure.system=michaelis_menten", "measure.steps=40",
+                                    f"measure.out={out}", f"root_dir={tmp_path / 'exp'}", *TINY_SYMBOLIC], tmp_path)
+    table = sweep_rows(out)
+    assert [(r["output"], r["textbook"]) for r in table] == [("x0", "0.05*a - 1.5*x0/(x0 + 0.8) + 0.1"),
+                                                             ("x1", "1.5*x0/(x0 + 0.8)")]
+    assert all(r["printed"] for r in table)
+    summary = (out / "textbook_laws_summary.md").read_text()
+    assert "| michaelis_menten | x1 | rational |" in summary and "| all | 2 outputs |" in summary
+    # The comparison itself: one law in other forms is equal, a constant off in its third digit is not.
+    check = """
+import sympy, textbook_laws as t
+x, k = sympy.symbols("x0 x1", real=True)
+assert t.same_law(1.5 - 1.2 / (x + 0.8), 1.5 * x / (0.8 + x)) and t.same_law(1.5004 * x / (x + 0.80004), 1.5 * x / (x + 0.8))
+assert not t.same_law(1.5 * x / (x + 0.81), 1.5 * x / (x + 0.8))
+assert t.same_law(sympy.exp(20 * k / (k + 20)), sympy.exp(k / (1 + k / 20))) and not t.same_law(sympy.exp(k / 1.1), sympy.exp(k))
+assert t.same_law(0.5 * x * sympy.log(10 / x), 0.5 * x * (sympy.log(10) - sympy.log(x)))
+assert t.same_law(1 / (1 + sympy.exp(-10 * x - 1)), 1 / (1 + sympy.exp(-(10.0 * x + 1.0))))
+assert t.same_law(t.parsed("(1.0 - x0)/(x0 + 1.16e-6)"), t.parsed("-1.0 + 1/x0"))  # a constant below the 3rd digit
+assert not t.same_law(t.parsed("(1.0 - x0)/(x0 + 1.16e-3)"), t.parsed("-1.0 + 1/x0"))
+"""
+    done = subprocess.run([sys.executable, "-c", check], cwd=SCRIPTS, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
 
 
 def test_second_round_times_both_rounds_and_counts_the_laws_kept(tmp_path):
