@@ -84,8 +84,18 @@ def canonical(e: sympy.Expr) -> sympy.Expr:
 
 def same_law(a: sympy.Expr, b: sympy.Expr) -> bool:
     """Whether ``a`` and ``b`` are one law once written alike (:func:`canonical`) with their
-    constants rounded to 3 significant digits: their difference simplifies to 0."""
-    return sympy.simplify(rounded(canonical(a)) - rounded(canonical(b))) == 0
+    constants rounded to 3 significant digits: their difference simplifies to 0. Laws whose
+    values differ by more than 1 % at a few positive points are told apart without sympy's
+    simplification, which can take minutes on a long stand-in."""
+    a, b = rounded(canonical(a)), rounded(canonical(b))
+    symbols = sorted(a.free_symbols | b.free_symbols, key=str)
+    f, g = (sympy.lambdify(symbols, e, "numpy") for e in (a, b))
+    with np.errstate(all="ignore"):
+        for point in np.random.default_rng(0).uniform(0.5, 2.0, (8, len(symbols))):
+            u, v = complex(f(*point)), complex(g(*point))
+            if np.isfinite(u) and np.isfinite(v) and abs(u - v) > 1e-2 * max(abs(u), abs(v), 1e-12):
+                return False
+    return sympy.simplify(a - b) == 0
 
 
 def measure(cfg) -> List[dict]:
