@@ -124,7 +124,7 @@ class SelectionConfig:
         "Operators (Operon symbols, comma-separated) that every other search of an output adds to "
         "regressor.allowed_symbols; the held-out choice keeps a law with them only where it is the smallest "
         "within the rule's reach, and only where it is defined around the data (no pole, no log of a "
-        "non-positive value, no exp past 50). The default writes rational, exponential and logarithmic laws "
+        "non-positive value, no exp past 50). The default can write rational, exponential and logarithmic laws "
         "(saturating rates, sigmoids, Arrhenius and Gompertz laws) exactly; add fmin,fmax when a round's log "
         "names outputs whose laws leave rows they do not describe (joint limits, clips, contacts). null: every "
         "search uses allowed_symbols.", "div,exp,log")
