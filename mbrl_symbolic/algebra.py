@@ -221,9 +221,9 @@ def _rational_form(form: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> sympy.E
         numerator, denominator = sympy.fraction(sympy.cancel(sympy.together(form)))
         if denominator.is_number:
             return form
-        gens = [g for g in sympy.Poly(denominator * numerator).gens]
+        gens = sympy.Poly(denominator * numerator).gens
         p, q = sympy.Poly(numerator, *gens), sympy.Poly(denominator, *gens)
-    except BasePolynomialError:  # e.g. generators that hold each other: exp(1/sqrt(x^2 + 1)) and x
+    except BasePolynomialError:  # sympy's polynomial code failing on a stand-in must not stop a round
         return form
     lead = q.LC()
 
