@@ -187,29 +187,63 @@ def simplified(expr: Expression) -> Expression:
     """``expr`` through sympy's canonical form: constant sub-trees folded, sums and products
     flattened, numbers distributed over sums (e.g. a standardised input ``w * (x - m) / s``
     becomes ``c * x + d``), so that the node count is the one a reader sees. Where it divides,
-    as a rational function of the inputs, its normal form is tried too (:func:`_rational_form`: ``1.5 x / (x + 0.8)`` rather
-    than ``-2.75 (2.57 - 0.92 x) / (7.57 x + 6.06) + 1.17``); the smaller wins. Returns ``expr``
-    itself when no form has a node form or is smaller."""
+    as a rational function of the inputs, its normal form is tried too (:func:`_rational_form`:
+    ``1.5 x / (x + 0.8)`` rather than ``-2.75 (2.57 - 0.92 x) / (7.57 x + 6.06) + 1.17``) and
+    wins unless it is larger; a canonical form that divides has its divisors made monic
+    (:func:`_monic_divisors`). Returns ``expr`` itself when no form has a node form or is smaller."""
     symbols = _real_symbols(expr.n_inputs)
-    best = expr
     try:
         form = to_sympy(expr, symbols, real=True)
-        rational = _divides(form) and form.is_rational_function(*symbols)  # cancel is slow beyond polynomials
-        forms = [form] + ([_rational_form(form, symbols)] if rational else [])
+        divides = _divides(form)
+        rational = divides and form.is_rational_function(*symbols)  # cancel is slow beyond polynomials
+        normal = _rational_form(form, symbols) if rational else None
     except (ExpressionError, RecursionError, ArithmeticError, TypeError, ValueError):  # the last three: sympy's
         return expr
-    for candidate in forms:
-        try:
-            out = from_sympy(candidate, symbols)
-        except (ExpressionError, RecursionError, ArithmeticError, TypeError, ValueError):
-            continue
-        if len(out.nodes) <= len(best.nodes):
-            best = out
-    return best
+    canonical, normal = _node_form(form, symbols), None if normal is None else _node_form(normal, symbols)
+    if normal is not None and (canonical is None or len(normal.nodes) <= len(canonical.nodes)):
+        best = normal
+    else:
+        monic = _node_form(_monic_divisors(form), symbols) if divides and canonical is not None else None
+        best = monic if monic is not None and len(monic.nodes) <= len(canonical.nodes) else canonical
+    return best if best is not None and len(best.nodes) <= len(expr.nodes) else expr
+
+
+def _node_form(form: sympy.Expr, symbols: Sequence[sympy.Symbol]):
+    try:
+        return from_sympy(form, symbols)
+    except (ExpressionError, RecursionError, ArithmeticError, TypeError, ValueError):
+        return None
 
 
 def _divides(form: sympy.Expr) -> bool:
     return any(p.exp.is_negative for p in form.atoms(sympy.Pow) if p.exp.is_number)
+
+
+def _monic_divisors(form: sympy.Expr) -> sympy.Expr:
+    """``form`` with each divisor that is a sum scaled so that its leading term's coefficient is
+    1, the scale moved into the numerator (into its sum where it has one), as a textbook writes
+    ``(0.14 - 1.3 x) / (x + 0.8)`` rather than ``(6.75 - 62.4 x) / (47.2 x + 37.8)``."""
+
+    def monic(e: sympy.Expr) -> sympy.Expr:
+        factors, scale, changed = [], sympy.Integer(1), False
+        for f in (e.args if e.is_Mul else (e,)):
+            if f.is_Number:
+                scale *= f
+                continue
+            if f.is_Pow and f.exp.is_Integer and f.exp < 0 and f.base.is_Add:
+                lead = f.base.as_ordered_terms()[0].as_coeff_Mul()[0]
+                if lead.is_Number and lead != 0 and lead != 1:
+                    base = sympy.Add(*[t / lead for t in f.base.args])
+                    f, scale, changed = sympy.Pow(base, f.exp), scale * lead ** f.exp, True
+            factors.append(f)
+        if not changed:
+            return e
+        sums = [i for i, f in enumerate(factors) if f.is_Add]
+        if len(sums) == 1:  # a number times a sum distributes over it
+            factors[sums[0]], scale = sympy.Add(*[scale * t for t in factors[sums[0]].args]), sympy.Integer(1)
+        return sympy.Mul(scale, *factors)
+
+    return form.replace(lambda e: e.is_Mul or (e.is_Pow and e.exp.is_Integer and e.exp < 0 and e.base.is_Add), monic)
 
 
 def _rational_form(form: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> sympy.Expr:

@@ -7,10 +7,12 @@ scripts/_systems.py whose law is rational, exponential or logarithmic, and each 
 trajectory of new_initial_conditions.py (`measure.steps` steps under MBRL-lib's RandomAgent from
 the training start), with each transition's next state replaced by ``s + f(s, u)``, so that the
 model's delta target is the ODE's right-hand side at the visited states; one PETS training round
-on it with the shipped defaults; then, per output whose true law is not a polynomial, the best
-elite's law and the textbook's, constants to 3 significant digits. The summary compares them:
-equal when sympy reduces their difference to 0 (:func:`same_law`). The summary (`textbook_laws_summary.md`) gives
-per system and output the seeds where the printed law equals the textbook's, and the total.
+on it with the shipped defaults; then, per output whose true law divides by the state or holds an
+``exp`` or a ``log`` (:func:`beyond_mechanics`), the best elite's law, in full, and the
+textbook's. The summary compares them: equal when, written alike and with their constants rounded
+to 3 significant digits, sympy reduces their difference to 0 (:func:`same_law`). The summary
+(`textbook_laws_summary.md`) gives per system and output the seeds where the printed law equals
+the textbook's, and the total.
 
     .venv/bin/python scripts/textbook_laws.py -m measure.system=$(.venv/bin/python scripts/_systems.py beyond) \
         seed=0,1,2
@@ -82,12 +84,24 @@ def canonical(e: sympy.Expr) -> sympy.Expr:
     return sympy.expand_log(e, force=True).replace(lambda n: isinstance(n, sympy.exp), exp_form)
 
 
+def normal(e: sympy.Expr) -> sympy.Expr:
+    """A rational function of its symbols as one fraction of expanded polynomials whose
+    denominator's leading coefficient is 1 (``x / (2 x + 1.6)`` and ``0.5 - 0.4 / (x + 0.8)`` are
+    both ``0.5 x / (x + 0.8)``); any other law as it is."""
+    symbols = sorted(e.free_symbols, key=str)
+    if not symbols or not e.is_rational_function(*symbols):
+        return e
+    num, den = sympy.fraction(sympy.cancel(sympy.together(e)))
+    lead = sympy.Poly(den, *symbols).LC()
+    return sympy.expand(num / lead) / sympy.expand(den / lead)
+
+
 def same_law(a: sympy.Expr, b: sympy.Expr) -> bool:
-    """Whether ``a`` and ``b`` are one law once written alike (:func:`canonical`) with their
-    constants rounded to 3 significant digits: their difference simplifies to 0. Laws whose
-    values differ by more than 1 % at a few positive points are told apart without sympy's
+    """Whether ``a`` and ``b`` are one law once written alike (:func:`canonical`, :func:`normal`)
+    with their constants rounded to 3 significant digits: their difference simplifies to 0. Laws
+    whose values differ by more than 1 % at a few positive points are told apart without sympy's
     simplification, which can take minutes on a long stand-in."""
-    a, b = rounded(canonical(a)), rounded(canonical(b))
+    a, b = rounded(normal(canonical(a))), rounded(normal(canonical(b)))
     symbols = sorted(a.free_symbols | b.free_symbols, key=str)
     f, g = (sympy.lambdify(symbols, e, "numpy") for e in (a, b))
     with np.errstate(all="ignore"):
@@ -96,6 +110,13 @@ def same_law(a: sympy.Expr, b: sympy.Expr) -> bool:
             if np.isfinite(u) and np.isfinite(v) and abs(u - v) > 1e-2 * max(abs(u), abs(v), 1e-12):
                 return False
     return sympy.simplify(a - b) == 0
+
+
+def beyond_mechanics(e: sympy.Expr) -> bool:
+    """Whether ``e`` divides by a function of the state, or holds an ``exp`` or ``log``: the laws
+    this measurement is about (a glider's ``-sin(x1) - 0.2 x0^2`` is not one, though it is no polynomial)."""
+    return any(isinstance(n, (sympy.exp, sympy.log)) or (n.is_Pow and n.exp.is_negative and not n.base.is_number)
+               for n in sympy.preorder_traversal(e))
 
 
 def measure(cfg) -> List[dict]:
@@ -115,10 +136,10 @@ def measure(cfg) -> List[dict]:
     best = ens.expressions()[ens.elite_models[0]]
     rows = []
     for o, truth in enumerate(textbook_law(system, n)):
-        if truth.is_polynomial(*symbols):
-            continue  # a polynomial output is the smooth set's, not this measurement's
+        if not beyond_mechanics(truth):
+            continue  # a polynomial or trigonometric output is the smooth set's, not this measurement's
         rows.append({"system": m.system, "law": system.law, "seed": seed, "output": f"x{o}",
-                     "textbook": str(truth.evalf(3)), "printed": str(to_sympy(best[o], symbols).evalf(3))})
+                     "textbook": str(truth.evalf(3)), "printed": str(to_sympy(best[o], symbols))})
     return rows
 
 
@@ -126,11 +147,12 @@ def summarise(rows: List[Dict], out: pathlib.Path) -> None:
     """``textbook_laws_summary.md``: per system and output, the seeds whose printed law equals the
     textbook's (:func:`same_law` on the rows' 3-digit laws), the textbook's law, and one printed
     law that differs; then the total."""
-    rows = [dict(r, equal=same_law(parsed(r["printed"]), parsed(r["textbook"]))) for r in rows]
+    rows = [dict(r, equal=same_law(parsed(r["printed"]), parsed(r["textbook"]))) for r in rows
+            if beyond_mechanics(parsed(r["textbook"]))]
     table = []
     for key in sorted({(r["system"], r["output"]) for r in rows}):
         sel = sorted((r for r in rows if (r["system"], r["output"]) == key), key=lambda r: r["seed"])
-        miss = next((r["printed"] for r in sel if not r["equal"]), "")
+        miss = next((str(parsed(r["printed"]).evalf(3)) for r in sel if not r["equal"]), "")
         table.append([key[0], key[1], sel[0]["law"], f"{sum(r['equal'] for r in sel)}/{len(sel)}",
                       f"`{sel[0]['textbook']}`", f"`{miss}`" if miss else ""])
     most = sum(int(row[3].split("/")[0]) * 2 > int(row[3].split("/")[1]) for row in table)

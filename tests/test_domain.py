@@ -13,6 +13,8 @@ from mbrl_symbolic.algebra import to_sympy
 from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings, compact, fault, fit_output, refit_constants, region, reuse, values
 from mbrl_symbolic.fitting.candidates import choose
+from mbrl_symbolic.fitting.domain import saturated_quotients
+from mbrl_symbolic.fitting.output import with_divisions
 from mbrl_symbolic.front import FrontEntry
 from mbrl_symbolic.parsing import parse
 
@@ -143,6 +145,40 @@ def test_a_rational_law_is_shown_as_a_textbook_writes_it():
     assert sympy.simplify(_textbook(shown) - 1.5 * S / (S + 0.8)) == 0
     assert len(shown.nodes) == len(_law("1.5 * s / (s + 0.8)").nodes)
     np.testing.assert_allclose(values(shown, rows), values(search_form, rows), rtol=1e-9)
+
+
+def test_a_divisor_is_shown_with_leading_coefficient_one():
+    rows = np.random.default_rng(0).uniform(0.2, 5.0, (120, 2))
+    law = _law("x * y / (47.2 * x + 37.8) + sin(y) / (2 + 3 * cos(y))", ("x", "y"))
+    x, y = sympy.symbols("x0 x1", real=True)
+    shown = to_sympy(compact(law, rows, scale=1.0), [x, y])
+    divisors = [d.base for d in sympy.preorder_traversal(shown) if d.is_Pow and d.exp == -1]
+    assert sorted(map(str, divisors)) == ["cos(x1) + 0.666666666666667", "x0 + 0.800847457627119"], shown
+    np.testing.assert_allclose(values(compact(law, rows, 1.0), rows), values(law, rows), rtol=1e-12)
+
+
+def test_an_analytic_quotient_that_stands_in_for_a_division_is_written_as_one():
+    # A search writes 1.5 s / (s + 0.8) as aq(c s, d (s + 0.8)) with a large d: a division to
+    # 1 / (2 d^2) on the data, which prints as neither and must not be shown so.
+    rows = np.random.default_rng(2).uniform(0.2, 5.0, (200, 1))
+    truth = 1.5 * rows[:, 0] / (rows[:, 0] + 0.8)
+    stand_in = _law("aq(721.0 * s, 481.0 * (s + 0.8)) + 0.001", ("s",))
+    where = region(rows)
+    divided = saturated_quotients(stand_in, where)
+    assert "aq" not in {n[0] for n in divided.nodes} and "div" in {n[0] for n in divided.nodes}
+    np.testing.assert_allclose(values(divided, rows), values(stand_in, rows), rtol=1e-5)
+    flipped = _law("aq(-721.0 * s, -481.0 * (s + 0.8))", ("s",))  # a negative divisor keeps its sign
+    np.testing.assert_allclose(values(saturated_quotients(flipped, where), rows), values(flipped, rows), rtol=1e-5)
+    shown = with_divisions(stand_in, rows, truth, where)
+    assert sympy.simplify(_textbook(shown) - 1.5 * S / (S + 0.8)) == 0, to_sympy(shown, [S])
+    # An aq whose divisor can come near zero in the region stays one.
+    near = _law("aq(s, 4.0 * s - 2.0)", ("s",))
+    assert saturated_quotients(near, where) is near
+    # Where the rows tell the aq from a division, it stays: s / sqrt(1 + 2500 s^2) is not 0.02.
+    resolved = _law("aq(s, 50.0 * s)", ("s",))
+    on = np.random.default_rng(3).uniform(1.0, 5.0, (200, 1))
+    assert saturated_quotients(resolved, region(on)) is not resolved
+    assert with_divisions(resolved, on, values(resolved, on), region(on)) is resolved
 
 
 def test_the_default_search_finds_a_saturating_rate_exactly():

@@ -27,6 +27,8 @@ MARGIN = 0.5
 # around it.
 EXP_LIMIT = 50.0
 MAX_BOXES = 256
+# aq(a, b) = a / sqrt(1 + b^2) is a / |b| to within 1 / (2 b^2) of it: 0.5 % where |b| >= 10.
+SATURATED = 10.0
 # Operators that can fault on a finite argument; an expression without them is defined everywhere.
 PARTIAL = frozenset({"div", "exp", "log", "logabs", "log1p", "sqrt", "pow", "powabs", "sinh", "cosh", "tan"})
 
@@ -79,6 +81,34 @@ def _fault(expr: Expression, low_end: Tuple[float, ...], high_end: Tuple[float, 
         lower_high[np.arange(len(low)), axis] = middle
         low, high = np.concatenate([low, upper_low]), np.concatenate([lower_high, high])
         boxes += len(upper_low)
+
+
+def saturated_quotients(expr: Expression, where: Region) -> Expression:
+    """``expr`` with each analytic quotient ``aq(a, b)`` whose ``|b|`` is at least :data:`SATURATED`
+    everywhere in the box ``where`` written as the division it stands in for, ``a / b`` (``a / -b``
+    where ``b`` is negative); ``expr`` itself where there is none. A search writes ``x / (K + x)``
+    as ``aq(c x, d (K + x))`` with a large ``d``, which prints as neither; the divisor keeps its
+    sign in the region, so the division has no pole there."""
+    if "aq" not in {node[0] for node in expr.nodes}:
+        return expr
+    low, high = where[0][None, :].astype(np.float64), where[1][None, :].astype(np.float64)
+    signs = {}
+    for i, node in enumerate(expr.nodes):
+        if node[0] == "aq":
+            divisor = expr.subtree(i + 1 + len(expr.subtree(i + 1).nodes))
+            lo, hi, bad = _bounds(divisor, low, high)
+            if not bad[0] and (lo[0] >= SATURATED or hi[0] <= -SATURATED):
+                signs[i] = 1 if lo[0] > 0 else -1
+    if not signs:
+        return expr
+    nodes = list(expr.nodes)
+    for i in sorted(signs, reverse=True):  # later nodes first, so that earlier indices stay put
+        current = Expression(tuple(nodes), expr.n_inputs)
+        divisor_at = i + 1 + len(current.subtree(i + 1).nodes)
+        nodes[i] = ("div",)
+        if signs[i] < 0:
+            nodes.insert(divisor_at, ("neg",))
+    return Expression(tuple(nodes), expr.n_inputs)
 
 
 def _bounds(expr: Expression, low: np.ndarray, high: np.ndarray) -> Bounds:

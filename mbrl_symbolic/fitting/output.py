@@ -18,14 +18,13 @@ from mbrl_symbolic.front import FrontEntry
 from mbrl_symbolic.regressors import build, fitted_expression
 
 from .candidates import choose, compact, mse, values
-from .domain import fault, region
+from .domain import Region, fault, region, saturated_quotients
 from .constants import refit_constants, without_negligible_constants
 from .noise_model import fit_noise
 from .rows import Rows, subsample
 from .settings import FitSettings
 
 log = logging.getLogger(__name__)
-CANDIDATE_REFIT_EVALUATIONS = 12
 
 
 @dataclass
@@ -115,13 +114,11 @@ def search(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: in
         # Operon's few local-search steps per evaluation leave constants short of their optimum,
         # and the chosen law's constants are refitted anyway: each candidate is judged refitted,
         # without the constants its rows cannot tell from zero (here, so that the members that
-        # choose it share its form).
-        # A few steps tell the candidates apart (the chosen one is refitted in full on all rows
-        # after the choice); the full 50 on every candidate cost a round as much as its search.
+        # choose it share its form). In full: after 12 steps the toy's exact reward law, whose
+        # frequency converges last, lost to a stand-in in seed 1 (0.61 of optimal, against 1.00).
         front = [FrontEntry.scored(refitted, 0, (values(refitted, val[0]) - val[1]) ** 2, e.criteria)
                  for e in front
-                 for refitted in [without_negligible_constants(
-                     refit_constants(e.expression, x_s, t_s, CANDIDATE_REFIT_EVALUATIONS), x_s, t_s)]]
+                 for refitted in [without_negligible_constants(refit_constants(e.expression, x_s, t_s), x_s, t_s)]]
     seeds = settings.seeds[output] if output < len(settings.seeds) else ()
     if seeds and not front:  # a regressor without candidates: its own result is one
         front = [FrontEntry(raw(fitted_expression(estimator)), 0)]
@@ -178,10 +175,30 @@ def _run_search(x: np.ndarray, t: np.ndarray, val: Optional[Rows], settings: Fit
         for j, (mu, s) in enumerate(zip(x_mean, x_std))
     ]
 
+    where = region(check)
+
     def raw(expr: Expression) -> Expression:
-        return compact(expr.substitute_inputs(standardise).affine(t_std, t_mean), check, t_std)
+        law = compact(expr.substitute_inputs(standardise).affine(t_std, t_mean), check, t_std)
+        return with_divisions(law, x, t, where)
 
     return estimator, raw, bound
+
+
+def with_divisions(law: Expression, x: np.ndarray, t: np.ndarray, where: Region) -> Expression:
+    """``law`` with the analytic quotients that stand in for divisions in the region ``where``
+    written as those divisions (:func:`~mbrl_symbolic.fitting.domain.saturated_quotients`), in
+    compact form, constants refitted on ``t`` (N,) over ``x`` (N, D) and those the rows cannot
+    tell from zero dropped, where that fits the rows as well (a mean squared error at most 0.1 %
+    above ``law``'s, plus ``1e-12`` of the target's variance); else ``law``. So ``x / (K + x)`` prints as the textbook writes it, and an
+    ``aq`` that its rows tell from a division stays."""
+    divided = saturated_quotients(law, where)
+    if divided is law:
+        return law
+    t_std = float(np.std(t))
+    divided = without_negligible_constants(refit_constants(compact(divided, x, t_std), x, t), x, t)
+    with np.errstate(all="ignore"):
+        before, after = mse(law, (x, t)), mse(divided, (x, t))
+    return divided if after <= (1 + 1e-3) * before + 1e-12 * t_std**2 else law
 
 
 def with_refit(front: List[FrontEntry], chosen: Expression, refitted: Expression) -> List[FrontEntry]:

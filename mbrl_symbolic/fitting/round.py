@@ -25,7 +25,7 @@ from mbrl_symbolic.backends import Backend, SerialBackend
 from mbrl_symbolic.expression import Expression
 
 from .candidates import mse
-from .constants import refit_constants
+from .constants import refit_constants, without_negligible_constants
 from .jobs import Specs, fit_seed, run_jobs
 from .output import OutputFit, fit_noise_model, fit_output, reuse, with_refit
 from .pooling import pool_output
@@ -197,7 +197,8 @@ class _Round:
         self._measure_composed_reward()
         for m, o in sorted(refit):
             fit, (x, y) = self.fits[m][o], self.rows[m]
-            refitted = refit_constants(fit.expression, self.cut(x, o), y[:, o])
+            refitted = without_negligible_constants(refit_constants(fit.expression, self.cut(x, o), y[:, o]),
+                                                    self.cut(x, o), y[:, o])
             fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
 
     def _measure_composed_reward(self) -> None:
