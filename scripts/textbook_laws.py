@@ -48,14 +48,16 @@ def textbook_law(system: _systems.System, n: int) -> List[sympy.Expr]:
 
 def rounded(e: sympy.Expr, digits: int = 3) -> sympy.Expr:
     """``e`` with every number rounded to ``digits`` significant digits, as an exact rational
-    (``10.0`` and ``10`` are then one number, and sums cancel exactly), and a constant term that
-    is below the last of those digits of its sum's largest coefficient dropped (``x + 1.2e-6`` is
-    ``x`` at 3 digits)."""
+    (``10.0`` and ``10`` are then one number, and sums cancel exactly), and a constant or
+    polynomial term whose coefficient is below the last of those digits of its sum's largest
+    dropped (``x + 1.2e-6`` and ``x + 1.2e-6 y`` are ``x`` at 3 digits)."""
     e = e.xreplace({c: sympy.Rational(f"{float(c):.{digits}g}") for c in e.atoms(sympy.Number) if not c.is_Integer})
+    symbols = sorted(e.free_symbols, key=str)
 
     def trim(add: sympy.Expr) -> sympy.Expr:
         scale = max(abs(term.as_coeff_Mul()[0]) for term in add.args)
-        return sympy.Add(*[t for t in add.args if not (t.is_Number and abs(t) < scale * sympy.Rational(5, 10 ** (digits + 1)))])
+        return sympy.Add(*[t for t in add.args if not (t.is_polynomial(*symbols)
+                                                       and abs(t.as_coeff_Mul()[0]) < scale * sympy.Rational(5, 10 ** (digits + 1)))])
 
     return e.replace(lambda n: n.is_Add, trim)
 

@@ -78,6 +78,8 @@ assert t.same_law(0.5 * x * sympy.log(10 / x), 0.5 * x * (sympy.log(10) - sympy.
 assert t.same_law(1 / (1 + sympy.exp(-10 * x - 1)), 1 / (1 + sympy.exp(-(10.0 * x + 1.0))))
 assert t.same_law(t.parsed("(1.0 - x0)/(x0 + 1.16e-6)"), t.parsed("-1.0 + 1/x0"))  # a constant below the 3rd digit
 assert t.same_law(t.parsed("(0.16 - 2.8*x0)/(2*x0 + 1.6)"), t.parsed("-1.5*x0/(x0 + 0.8) + 0.1"))  # other scales, one fraction
+assert t.same_law(t.parsed("x0 - x1 + x1/(x0 + 1) + 1.2e-6*x1"), t.parsed("x0*(1 - x1/(x0 + 1))"))  # a term below the 3rd digit
+assert not t.same_law(t.parsed("x0 - x1 + x1/(x0 + 1) + 1.2e-3*x1"), t.parsed("x0*(1 - x1/(x0 + 1))"))
 assert not t.same_law(t.parsed("(1.0 - x0)/(x0 + 1.16e-3)"), t.parsed("-1.0 + 1/x0"))
 """
     done = subprocess.run([sys.executable, "-c", check], cwd=SCRIPTS, capture_output=True, text=True, timeout=120)

@@ -189,8 +189,8 @@ def with_divisions(law: Expression, x: np.ndarray, t: np.ndarray, where: Region)
     written as those divisions (:func:`~mbrl_symbolic.fitting.domain.saturated_quotients`), in
     compact form, constants refitted on ``t`` (N,) over ``x`` (N, D) and those the rows cannot
     tell from zero dropped, where that fits the rows as well (a mean squared error at most 0.1 %
-    above ``law``'s, plus ``1e-12`` of the target's variance); else ``law``. So ``x / (K + x)`` prints as the textbook writes it, and an
-    ``aq`` that its rows tell from a division stays."""
+    above ``law``'s, plus ``1e-12`` of the target's variance); else ``law``. So ``x / (K + x)``
+    prints as the textbook writes it, and an ``aq`` that its rows tell from a division stays."""
     divided = saturated_quotients(law, where)
     if divided is law:
         return law
