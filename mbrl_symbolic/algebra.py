@@ -189,12 +189,12 @@ def simplified(expr: Expression) -> Expression:
     becomes ``c * x + d``), so that the node count is the one a reader sees. Where it divides,
     as a rational function of the inputs, its normal form is tried too (:func:`_rational_form`:
     ``1.5 x / (x + 0.8)`` rather than ``-2.75 (2.57 - 0.92 x) / (7.57 x + 6.06) + 1.17``) and
-    wins unless it is larger; a canonical form that divides has its divisors made monic
-    (:func:`_monic_divisors`). Returns ``expr`` itself when no form has a node form or is smaller."""
+    wins unless it is larger; else the canonical form's divisors are made monic (:func:`_monic_divisors`).
+    Returns ``expr`` itself when no form has a node form or is smaller."""
     symbols = _real_symbols(expr.n_inputs)
     try:
         form = to_sympy(expr, symbols, real=True)
-        divides = _divides(form)
+        divides = any(p.exp.is_negative for p in form.atoms(sympy.Pow) if p.exp.is_number)
         rational = divides and form.is_rational_function(*symbols)  # cancel is slow beyond polynomials
         normal = _rational_form(form, symbols) if rational else None
     except (ExpressionError, RecursionError, ArithmeticError, TypeError, ValueError):  # the last three: sympy's
@@ -215,14 +215,9 @@ def _node_form(form: sympy.Expr, symbols: Sequence[sympy.Symbol]):
         return None
 
 
-def _divides(form: sympy.Expr) -> bool:
-    return any(p.exp.is_negative for p in form.atoms(sympy.Pow) if p.exp.is_number)
-
-
 def _monic_divisors(form: sympy.Expr) -> sympy.Expr:
-    """``form`` with each divisor that is a sum scaled so that its leading term's coefficient is
-    1, the scale moved into the numerator (into its sum where it has one), as a textbook writes
-    ``(0.14 - 1.3 x) / (x + 0.8)`` rather than ``(6.75 - 62.4 x) / (47.2 x + 37.8)``."""
+    """``form`` with each divisor that is a sum scaled to a leading coefficient of 1, the scale moved
+    into the numerator: ``(0.14 - 1.3 x) / (x + 0.8)``, not ``(6.75 - 62.4 x) / (47.2 x + 37.8)``."""
 
     def monic(e: sympy.Expr) -> sympy.Expr:
         factors, scale, changed = [], sympy.Integer(1), False
