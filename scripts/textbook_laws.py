@@ -127,7 +127,8 @@ def measure(cfg) -> List[dict]:
     env, _, _, buffer = _common.random_data(cfg, m.steps, seed)
     data = buffer.get_all()
     rates = mbrl.util.ReplayBuffer(len(data), data.obs.shape[1:], data.act.shape[1:],
-                                   obs_type=data.obs.dtype, action_type=data.act.dtype, reward_type=np.float32)
+                                   obs_type=data.obs.dtype, action_type=data.act.dtype, reward_type=np.float32,
+                                   rng=np.random.default_rng(seed))  # the members' bootstraps, as _common seeds them
     for s, a in zip(data.obs, data.act):
         u = system.forcing * float(np.clip(a[0], -1, 1))
         rates.add(s, a, s + system.f(s.astype(np.float64), u).astype(s.dtype), 0.0, False, False)

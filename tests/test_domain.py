@@ -14,7 +14,7 @@ from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import FitSettings, compact, fault, fit_output, refit_constants, region, reuse, values
 from mbrl_symbolic.fitting.candidates import choose
 from mbrl_symbolic.fitting.domain import saturated_quotients
-from mbrl_symbolic.fitting.output import with_divisions
+from mbrl_symbolic.fitting.output import refit_law, with_divisions
 from mbrl_symbolic.front import FrontEntry
 from mbrl_symbolic.parsing import parse
 
@@ -179,6 +179,19 @@ def test_an_analytic_quotient_that_stands_in_for_a_division_is_written_as_one():
     on = np.random.default_rng(3).uniform(1.0, 5.0, (200, 1))
     assert saturated_quotients(resolved, region(on)) is not resolved
     assert with_divisions(resolved, on, values(resolved, on), region(on)) is resolved
+
+
+def test_a_refit_that_saturates_a_divisor_is_written_as_the_division():
+    # chemostat: the search's constants leave aq(c s, d (s + 0.8))'s divisor short of saturation,
+    # so it is no division yet; the refit drives d up until it is one, and the law the round keeps
+    # must then read as the division.
+    rows = np.linspace(0.05, 3.0, 200)[:, None]
+    truth = 1.5 * rows[:, 0] / (rows[:, 0] + 0.8)
+    short = _law("aq(2.67 * s, 2.0 * (s + 0.8))", ("s",))
+    assert with_divisions(short, rows, truth, region(rows)) is short
+    law = refit_law(short, rows, truth)
+    assert "aq" not in {n[0] for n in law.nodes}
+    assert sympy.simplify(_textbook(law) - 1.5 * S / (S + 0.8)) == 0, to_sympy(law, [S])
 
 
 def test_the_default_search_finds_a_saturating_rate_exactly():

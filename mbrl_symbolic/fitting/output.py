@@ -116,9 +116,9 @@ def search(x: np.ndarray, t: np.ndarray, settings: FitSettings, random_state: in
         # without the constants its rows cannot tell from zero (here, so that the members that
         # choose it share its form). In full: after 12 steps the toy's exact reward law, whose
         # frequency converges last, lost to a stand-in in seed 1 (0.61 of optimal, against 1.00).
+        where = region(check)
         front = [FrontEntry.scored(refitted, 0, (values(refitted, val[0]) - val[1]) ** 2, e.criteria)
-                 for e in front
-                 for refitted in [without_negligible_constants(refit_constants(e.expression, x_s, t_s), x_s, t_s)]]
+                 for e in front for refitted in [refit_law(e.expression, x_s, t_s, where)]]
     seeds = settings.seeds[output] if output < len(settings.seeds) else ()
     if seeds and not front:  # a regressor without candidates: its own result is one
         front = [FrontEntry(raw(fitted_expression(estimator)), 0)]
@@ -199,6 +199,16 @@ def with_divisions(law: Expression, x: np.ndarray, t: np.ndarray, where: Region)
     with np.errstate(all="ignore"):
         before, after = mse(law, (x, t)), mse(divided, (x, t))
     return divided if after <= (1 + 1e-3) * before + 1e-12 * t_std**2 else law
+
+
+def refit_law(expr: Expression, x: np.ndarray, t: np.ndarray, where: Optional[Region] = None) -> Expression:
+    """``expr`` with its constants refitted to ``t`` (N,) on ``x`` (N, D), those the rows cannot
+    tell from zero dropped, and its saturated quotients written as divisions (:func:`with_divisions`,
+    over ``where``, by default the rows' region). The rewrite comes after the refit because a
+    refit can carry a divisor past saturation: chemostat's ``aq(a, -32.4 x0 - 32.4)`` came out
+    of a candidate whose divisor the search had left below it."""
+    law = without_negligible_constants(refit_constants(expr, x, t), x, t)
+    return with_divisions(law, x, t, region(x) if where is None else where)
 
 
 def with_refit(front: List[FrontEntry], chosen: Expression, refitted: Expression) -> List[FrontEntry]:

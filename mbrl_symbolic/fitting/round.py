@@ -25,9 +25,8 @@ from mbrl_symbolic.backends import Backend, SerialBackend
 from mbrl_symbolic.expression import Expression
 
 from .candidates import mse
-from .constants import refit_constants, without_negligible_constants
 from .jobs import Specs, fit_seed, run_jobs
-from .output import OutputFit, fit_noise_model, fit_output, reuse, with_refit
+from .output import OutputFit, fit_noise_model, fit_output, refit_law, reuse, with_refit
 from .pooling import pool_output
 from .result import RoundResult, log_round
 from .rows import (Rows, compose_reward, finite_rows, next_state_rows, out_of_bag, shell_split, union_rows,
@@ -197,8 +196,7 @@ class _Round:
         self._measure_composed_reward()
         for m, o in sorted(refit):
             fit, (x, y) = self.fits[m][o], self.rows[m]
-            refitted = without_negligible_constants(refit_constants(fit.expression, self.cut(x, o), y[:, o]),
-                                                    self.cut(x, o), y[:, o])
+            refitted = refit_law(fit.expression, self.cut(x, o), y[:, o])
             fit.front, fit.expression = with_refit(fit.front, fit.expression, refitted), refitted
 
     def _measure_composed_reward(self) -> None:
