@@ -30,8 +30,8 @@ REMOVED = {
     "symbolic_pole_margin": "the check that a law is defined around the data is part of the fit (mbrl_symbolic.fitting.domain)",
     "symbolic_ray_address": "Ray joins the cluster of the RAY_ADDRESS environment variable",
     "symbolic_n_jobs": "the processes and Ray backends run one fit per core",
-    "symbolic_multistep_horizon": "multi-step constants were removed in 1.0 (docs/results.md section 9)",
-    "symbolic_multistep_iterations": "multi-step constants were removed in 1.0 (docs/results.md section 9)",
+    "symbolic_multistep_horizon": "multi-step constants were removed in 1.0 (docs/notes/results_log.md section 9)",
+    "symbolic_multistep_iterations": "multi-step constants were removed in 1.0 (docs/notes/results_log.md section 9)",
 }
 
 

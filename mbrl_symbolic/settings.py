@@ -94,9 +94,10 @@ class BudgetConfig:
         "(needs selection.holdout=shell). Raise it on a machine with more cores for members that differ more; "
         "null: one search per member and output.", 18)
     fit_time_limit: Optional[float] = _doc(
-        "A safety net, in wall-clock seconds, for one training round; by default far above any round measured, "
-        "so that the equations depend on the seed and the data only. When it fires, the searches it stopped "
-        "depend on this machine's speed, and the round says so with a warning and in equations.md. null: none.",
+        "A safety net, in wall-clock seconds, for one training round, set far above a normal round so that the "
+        "equations depend on the seed and the data only. When it fires, the searches it stopped depend on this "
+        "machine's speed, and the round says so with a warning and in equations.md. Lower it only to bound a "
+        "round's time on a slow machine; null: none.",
         3600.0)
 
     def __post_init__(self):
@@ -173,7 +174,7 @@ class PriorsConfig:
         "member's rows (when you know the form but not the constants).", KnownMode.fixed)
     seed_equations: Optional[Any] = _doc(
         "Output name -> equations that join the search's candidates (constants refitted) before selection: "
-        "a guess the held-out rows may confirm.")
+        "a guess the held-out rows may confirm. Set it for a law you suspect but do not know.")
 
 
 @dataclass
@@ -194,16 +195,21 @@ class VariablesConfig:
 
     obs_names: Optional[List[str]] = _doc(
         "Observation names in equations; by default the environment's documented names where known "
-        "(mbrl_symbolic.variables.KNOWN), else obs_0, obs_1, ...")
-    act_names: Optional[List[str]] = _doc("Action names in equations; by default as obs_names, act_0, ...")
-    env: Optional[str] = _doc("The environment's name (from overrides.env), for its documented variable names.")
-    target_is_delta: bool = _doc("Whether observation outputs are deltas (from algorithm.target_is_delta).", True)
-    learned_rewards: bool = _doc("Whether the last output is the reward (from algorithm.learned_rewards).", True)
+        "(mbrl_symbolic.variables.KNOWN), else obs_0, obs_1, ... Set it to read the laws in your own names.")
+    act_names: Optional[List[str]] = _doc(
+        "Action names in equations; by default as obs_names, act_0, ... Set it with obs_names.")
+    env: Optional[str] = _doc(
+        "The environment's name, for its documented variable names; filled in from overrides.env (set it "
+        "yourself only when calling the model from Python).")
+    target_is_delta: bool = _doc(
+        "Whether observation outputs are deltas; filled in from algorithm.target_is_delta.", True)
+    learned_rewards: bool = _doc("Whether the last output is the reward; filled in from algorithm.learned_rewards.",
+                                 True)
     no_delta_list: Optional[List[int]] = _doc(
-        "Observation outputs that are next values, not deltas (from overrides.no_delta_list).")
+        "Observation outputs that are next values, not deltas; filled in from overrides.no_delta_list.")
     obs_process_fn: Optional[str] = _doc(
-        "The wrapper's obs_process_fn, if any (from overrides.obs_process_fn); the inputs are then named "
-        "u_0, u_1, ... in equations.")
+        "The wrapper's obs_process_fn, if any; filled in from overrides.obs_process_fn. The inputs are then "
+        "named u_0, u_1, ... in equations.")
 
 
 @dataclass

@@ -8,7 +8,7 @@ transitions collected by the planning agent (added)} until the buffer holds
 by the plugin's config with `overrides=pets_cartpole` and the job's `dynamics_model`. A job's rows:
 one per evaluation episode.
 
-The run of docs/results.md ("Learning curves on CartPole"; Operon's budget pinned to 2e5 as measured):
+The run of docs/notes/results_log.md ("Learning curves on CartPole"; Operon's budget pinned to 2e5 as measured):
 
     .venv/bin/python scripts/learning_curve.py -m dynamics_model=symbolic,mlp seed=0,1,2 \
         ++symbolic_search.row_evaluations=4e7 [hydra/launcher=local]

@@ -11,7 +11,7 @@ set is collected once per environment into `measure.out` and read back by every 
 jobs of a sweep, and of its resumed pieces, are scored on the same transitions. `measure.label`
 replaces the model's name in the `model` column (e.g. for a budget variant of one model).
 
-The symbolic rows of docs/results.md section 1 (the MLP rows: `dynamics_model=mlp measure.size=2000`,
+The symbolic rows of docs/notes/results_log.md section 1 (the MLP rows: `dynamics_model=mlp measure.size=2000`,
 and `measure.label=mlp_val0 overrides.validation_ratio=0`):
 
     .venv/bin/python scripts/model_error.py -m dynamics_model=symbolic measure.size=5,10,20,50,200 \

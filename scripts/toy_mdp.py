@@ -11,7 +11,7 @@ max over a window, so the grid value is exact up to the grid step). A job's rows
 it also writes `curves/<model>_<size>_seed<seed>.json` under `measure.out` with the members'
 learned reward at a = 0 and the roll-outs, which `toy_mdp.png` plots for seed 0.
 
-The run of docs/results.md section 4:
+The run of docs/notes/results_log.md section 4:
 
     .venv/bin/python scripts/toy_mdp.py -m dynamics_model=symbolic measure.size=500,100,50,20 \
         seed=0,1,2 [hydra/launcher=local]

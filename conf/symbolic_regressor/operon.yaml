@@ -8,7 +8,7 @@ defaults:
   - optional /symbolic_overrides/operon: ${overrides}
 
 _target_: mbrl_symbolic.regressors.OperonRegressor
-# `aq` (a / sqrt(1 + b^2)) instead of `div`: no poles where the planner samples (docs/results.md).
+# `aq` (a / sqrt(1 + b^2)) instead of `div`: no poles where the planner samples (docs/notes/results_log.md).
 allowed_symbols: add,sub,mul,aq,constant,variable,sin,cos
 objectives: [r2, length]
 # One search's budget, in row evaluations: a count, the same on every machine (how it is spent:

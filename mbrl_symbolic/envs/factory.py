@@ -87,7 +87,7 @@ def termination_function(name: str) -> Callable:
 # What a user choosing between the MuJoCo envs' versions needs to know (docs/stack.md).
 _VERSION_NOTES = {
     5: " (gymnasium >= 1.0; some envs' observations and rewards differ from v4's)",
-    4: " (the observation and action spaces of v2/v3; the version of the numbers in docs/results.md)",
+    4: " (the observation and action spaces of v2/v3; the version of the numbers in docs/notes/results_log.md)",
 }
 
 

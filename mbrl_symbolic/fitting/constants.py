@@ -44,7 +44,7 @@ def refit_constants(expr: Expression, x: np.ndarray, t: np.ndarray, max_evaluati
     A few rows that the law cannot describe, such as a joint limit's or a contact's, then no longer
     pull its constants away from the rows it does describe (under squares, InvertedPendulum's 3-7 %
     of rows at its rail made a linear velocity law's error on the others 90-22,000x larger:
-    docs/results.md section 24); where every residual is within the scale, the fit is least squares.
+    docs/notes/results_log.md section 24); where every residual is within the scale, the fit is least squares.
     Refitted constants that leave the law undefined somewhere around the rows (:mod:`.domain`)
     are not taken."""
     k = len(expr.constants)

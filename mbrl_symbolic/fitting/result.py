@@ -119,7 +119,7 @@ def _log_undescribed(fits: List[List[OutputFit]], rows_data: Sequence[Rows],
     """Names the outputs whose laws leave rows they do not describe
     (:func:`~mbrl_symbolic.fitting.output.undescribed_fraction`): a kink that no law has, such as a
     joint limit or a contact, which ``selection.alternative_symbols`` lets the searches write down
-    when the rows are among the ones they see (docs/results.md sections 25 and 26). Where the
+    when the rows are among the ones they see (docs/notes/results_log.md sections 25 and 26). Where the
     hinges are already searched (``hinges_searched``) the line says so instead of suggesting them."""
     found = []
     for o, name in enumerate(names):

@@ -34,7 +34,7 @@ class FitSettings:
         seeds: per output, expressions the user suggests, which join the search's candidates.
         pool: each member chooses among every member's candidates (:mod:`.pooling`).
         refit_candidates: every candidate's constants are refitted on its search's rows before
-            the choice, and constants it cannot tell from zero removed (docs/results.md section 23).
+            the choice, and constants it cannot tell from zero removed.
         shell_fraction: the fraction of the distinct rows that form the held-out shell.
         reward_over_next_state: a learned reward is searched over the next observation as well
             as the inputs, and each member's dynamics laws are put in for it (where
