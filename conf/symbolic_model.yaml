@@ -1,10 +1,11 @@
 # @package _global_
 # What every symbolic dynamics_model option shares (dynamics_model=symbolic, symbolic_gaussian,
 # sindy): mbrl_symbolic.SymbolicEnsemble on its structured config (mbrl_symbolic/settings.py), the
-# regressor node, and MBRL-lib's facts about the inputs and outputs.
+# regressor and residual nodes, and MBRL-lib's facts about the inputs and outputs.
 defaults:
   - /mbrl_symbolic/symbolic_ensemble@dynamics_model
   - /symbolic_regressor: operon
+  - /symbolic_residual: mlp
   - _self_
 
 dynamics_model:

@@ -4,14 +4,14 @@ import json
 import math
 import pathlib
 from dataclasses import dataclass, field
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Optional
 
 from mbrl_symbolic.atomic import atomic_write
 from mbrl_symbolic.expression import Expression, ExpressionError
 from mbrl_symbolic.front import FrontEntry
 
 FILE_FORMAT = "mbrl_symbolic.SymbolicEnsemble"
-FILE_VERSION = 2  # 2 adds each output's candidates ("fronts"); version 1 files still load
+FILE_VERSION = 3  # 2 adds each output's candidates ("fronts"), 3 residuals; older files still load
 MODEL_FNAME = "symbolic_ensemble.json"
 EQUATIONS_JSON = "equations.json"
 EQUATIONS_MD = "equations.md"
@@ -41,6 +41,8 @@ class ModelState:
             first round and for files of version 1).
         logvars: ``logvars[m][o]``, the log-variance expression of a probabilistic ensemble's
             noise model (empty for a deterministic one).
+        residuals: the members' residuals (:class:`mbrl_symbolic.residuals.Residuals`' JSON), or
+            None for laws only.
     """
 
     members: List[List[Expression]]
@@ -53,6 +55,7 @@ class ModelState:
     fronts: List[List[List[FrontEntry]]] = field(default_factory=list)
     errors: List[List[float]] = field(default_factory=list)
     logvars: List[List[Expression]] = field(default_factory=list)
+    residuals: Optional[Dict[str, Any]] = None
 
 
 def _number(value: float) -> Any:
@@ -78,6 +81,7 @@ def to_document(state: ModelState, in_size: int, out_size: int) -> Dict[str, Any
                      for e in front] for front in row] for row in state.fronts],
         "errors": [[_number(e) for e in row] for row in state.errors],
         "logvars": [[e.to_json() for e in row] for row in state.logvars],
+        "residuals": state.residuals,
     }
 
 
@@ -87,8 +91,8 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
         raise ModelFileError("model document must be a JSON object")
     if doc.get("format") != FILE_FORMAT:
         raise ModelFileError(f"not a {FILE_FORMAT} document (format={doc.get('format')!r})")
-    if type(doc.get("version")) is not int or doc["version"] not in (1, FILE_VERSION):
-        raise ModelFileError(f"file version {doc.get('version')!r} is not a supported version (1, {FILE_VERSION})")
+    if type(doc.get("version")) is not int or doc["version"] not in range(1, FILE_VERSION + 1):
+        raise ModelFileError(f"file version {doc.get('version')!r} is not a supported version (1 to {FILE_VERSION})")
     for key, value in {"in_size": in_size, "out_size": out_size, "ensemble_size": ensemble_size}.items():
         if type(doc.get(key)) is not int or doc[key] != value:
             raise ModelFileError(f"file has {key}={doc.get(key)!r}, this model has {key}={value}")
@@ -139,7 +143,7 @@ def from_document(doc: Any, in_size: int, out_size: int, ensemble_size: int) -> 
                       output_fallback=[float(v) for v in doc["output_fallback"]], fit_rounds=doc["fit_rounds"],
                       fingerprint=doc["fingerprint"], fronts=parsed_fronts,
                       errors=[[math.nan if e is None else float(e) for e in row] for row in errors],
-                      logvars=parsed_logvars)
+                      logvars=parsed_logvars, residuals=doc.get("residuals") if doc["version"] >= 3 else None)
 
 
 def _entry(doc: Any, in_size: int) -> FrontEntry:

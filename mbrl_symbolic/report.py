@@ -30,7 +30,8 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
            fit_rounds: int, digits: int = 4, fronts: Sequence[Sequence[Sequence[FrontEntry]]] = (),
            logvars: Sequence[Sequence[Expression]] = (),
            held_out: Sequence[Sequence[Sequence[float]]] = (),
-           reward_laws: Sequence[Expression] = (), time_bound_fits: int = 0) -> Dict[str, Any]:
+           reward_laws: Sequence[Expression] = (), time_bound_fits: int = 0,
+           explained: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
     """Every member's equations as text and LaTeX, with the elites marked, each output's
     candidates (``fronts[m][o]``) as size, held-out mean squared error and equation, and the noise
     models of a probabilistic ensemble (``equations.json``).
@@ -51,6 +52,9 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
             latex}``; empty: none.
         time_bound_fits: searches that the wall-time safety net stopped (their laws depend on the
             machine's speed), as ``time_bound_fits``.
+        explained: with residual members, ``keep``, ``law_r2`` and ``with_residual_r2``, each
+            ``[m][o]`` (:class:`mbrl_symbolic.residuals.Residuals`), as ``explained: {output: {law,
+            residual_adds, residual}}``: the shares of held-out variance; None: not shown.
     """
     entries = []
     for m, outputs in enumerate(members):
@@ -70,6 +74,12 @@ def report(members: Sequence[Sequence[Expression]], elites: Sequence[int], varia
             entries[-1]["held_out"] = {
                 str(eq.lhs): {"inside": _finite(held_out[0][m][o]), "beyond": _finite(held_out[1][m][o])}
                 for o, eq in enumerate(eqs)}
+        if explained is not None:
+            entries[-1]["explained"] = {
+                str(eq.lhs): {"law": _finite(explained["law_r2"][m][o]), "residual": bool(explained["keep"][m][o]),
+                              "residual_adds": _finite(explained["with_residual_r2"][m][o] - explained["law_r2"][m][o])
+                              if explained["keep"][m][o] else 0.0}
+                for o, eq in enumerate(eqs)}
         if fronts:
             entries[-1]["fronts"] = {
                 str(eq.lhs): [{"size": c.size, "error": _finite(c.error),
@@ -85,6 +95,12 @@ def _shown(value: Optional[float]) -> str:
 
 def _finite(value: float) -> Optional[float]:
     return float(value) if math.isfinite(value) else None
+
+
+def _explained(lhs: str, e: Dict[str, Any]) -> str:
+    law = "not measured" if e["law"] is None else f"{100 * e['law']:.1f} %"
+    added = f"its residual adds {100 * (e['residual_adds'] or 0):.1f} %" if e["residual"] else "no residual (a pure law)"
+    return f"- share of the held-out variance of {lhs} that the law explains: {law}; {added}"
 
 
 def markdown(report: Dict[str, Any]) -> str:
@@ -105,6 +121,7 @@ def markdown(report: Dict[str, Any]) -> str:
             lines += [f"- noise of {lhs}: `{term}`" for lhs, term in entry.get("noise", {}).items()]
             lines += [f"- held-out mean squared error of {lhs}: {_shown(e['inside'])} on unseen rows inside the data, "
                       f"{_shown(e['beyond'])} beyond it" for lhs, e in entry.get("held_out", {}).items()]
+            lines += [_explained(lhs, e) for lhs, e in entry.get("explained", {}).items()]
             lines.append("")
     return "\n".join(lines)
 

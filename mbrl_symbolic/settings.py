@@ -259,6 +259,8 @@ class SymbolicEnsembleConfig(Groups):
     seed: int = _doc("Run seed; each fit is seeded from (seed, member, output, round).", 0)
     regressor: Any = _doc("The regressor node (symbolic_regressor group: operon, operon_paper, sindy).",
                           default_factory=dict)
+    residual: Any = _doc("The residual learner node (symbolic_residual group: mlp, none), or null for laws alone.",
+                         default_factory=dict)
 
 
 def register_configs() -> None:

@@ -25,6 +25,7 @@ measure.folders=exp/model_error` rewrites the summary alone).
 """
 import hashlib
 import json
+import math
 import os
 import pathlib
 from typing import Dict, List
@@ -37,6 +38,7 @@ import mbrl.types
 
 import _common
 import _sweep
+from mbrl_symbolic import SymbolicEnsemble
 from mbrl_symbolic.variables import known_names
 
 # The overrides keys the evaluation set's transitions depend on (the env factory's inputs).
@@ -95,9 +97,16 @@ def measure(cfg: omegaconf.DictConfig) -> dict:
     score = score[..., : eval_batch.obs.shape[1]]  # the next state's dimensions (not a learned reward)
     elites = list(model.model.elite_models) if getattr(model.model, "elite_models", None) else list(range(len(model)))
     per_dim = score[elites].mean(dim=(0, 1)).double().cpu().numpy()
+    # The symbolic model's laws without their residuals, on the same rows (NaN for other models).
+    laws = {"mse_laws": math.nan, "residual_outputs": 0}
+    if isinstance(model.model, SymbolicEnsemble):
+        x = _common.model_inputs(model, eval_batch.obs, eval_batch.act).double()
+        target = _common.model_targets(model, eval_batch)[..., : eval_batch.obs.shape[1]]
+        pred = model.model.predict(x, residuals=False)[elites][..., : target.shape[1]]
+        laws = {"mse_laws": float(((pred - target) ** 2).mean()), "residual_outputs": model.model.residual_outputs()}
     return {"model": m.label or _sweep.choice("dynamics_model"), "size": int(m.size), "seed": int(seed), "mse": float(per_dim.mean()),
             **{f"mse_{n}": float(v) for n, v in zip(obs_names(cfg, env), per_dim)}, "train_s": round(train_s, 2),
-            "elites": [int(e) for e in elites]}
+            "elites": [int(e) for e in elites], **laws}
 
 
 def summarise(rows: List[Dict], out: pathlib.Path) -> None:
@@ -106,6 +115,9 @@ def summarise(rows: List[Dict], out: pathlib.Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    # The symbolic model's laws alone, from the same fits, as a column of their own.
+    rows = list(rows) + [dict(r, model=f"{r['model']} (laws alone)", mse=r["mse_laws"]) for r in rows
+                         if r.get("mse_laws") is not None and math.isfinite(float(r["mse_laws"]))]
     models, sizes = sorted({r["model"] for r in rows}), sorted({int(r["size"]) for r in rows})
 
     def values(model, size):

@@ -90,18 +90,16 @@ def test_a_shell_fraction_outside_zero_to_one_is_refused(fraction):
         FitSettings(regressor=SINDY_LINEAR, shell_fraction=fraction)
 
 
-def test_the_epistemic_variance_is_zero_on_the_data_and_grows_beyond_it_per_input_scale():
+def test_the_support_weight_is_one_on_the_data_and_falls_beyond_it_per_input_scale():
     inputs = [np.array([[0.0, 0.0], [1.0, 10.0], [2.0, 20.0]])]
-    support = DataSupport.of(inputs, np.array([[0.0], [2.0], [4.0]]), 0.5, torch.device("cpu"))
+    support = DataSupport.of(inputs, torch.device("cpu"))
     x = torch.tensor([[1.0, 5.0], [2.0, 20.0], [3.0, 20.0], [4.0, 20.0], [2.0, 30.0]], dtype=torch.float64)
-    v = support.variance(0, x)[:, 0].numpy()
-    prior = 0.5 * np.var([0.0, 2.0, 4.0])
-    assert v[0] == v[1] == 0.0  # inside the box, and on its edge
-    assert 0 < v[2] < v[3] < prior
-    np.testing.assert_allclose(v[2], prior * (1 - np.exp(-0.5 * (1 / np.std([0, 1, 2])) ** 2)))
-    np.testing.assert_allclose(v[4], v[2], rtol=1e-3)  # 1.22 standard deviations of either input
-    routed = support.routed([0], x, torch.zeros(5, dtype=torch.long))
-    assert torch.equal(routed, support.variance(0, x))
+    w = support.weight(0, x)[:, 0].numpy()
+    assert w[0] == w[1] == 1.0  # inside the box, and on its edge
+    assert 1 > w[2] > w[3] > 0
+    np.testing.assert_allclose(w[2], np.exp(-0.5 * (1 / np.std([0, 1, 2])) ** 2))
+    np.testing.assert_allclose(w[4], w[2], rtol=1e-3)  # 1.22 standard deviations of either input
+    assert support.weight(0, x.float()).dtype == torch.float32
 
 
 def test_pooling_gives_every_member_the_law_one_member_found():

@@ -79,6 +79,8 @@ SELECTS = {
                                              "dynamics_model.regressor.optimizer_iterations": 5,
                                              "dynamics_model.regressor.allowed_symbols":
                                                  "add,sub,mul,div,constant,variable,sin,exp,abs"},
+    ("symbolic_residual", "mlp"): {"dynamics_model.residual._target_": "mbrl_symbolic.residuals.MLPLearner"},
+    ("symbolic_residual", "none"): {"dynamics_model.residual": None},
 }
 
 
@@ -95,7 +97,8 @@ def test_every_group_option_composes_and_selects_what_it_names(group, option):
         ("algorithm", "mbpo"): ["overrides=mbpo_cartpole"],
     }.get((group, option), [])
     cfg = plugin_cfg(f"{group}={option}", *extra)
-    node = cfg.dynamics_model.regressor if group == "symbolic_regressor" else cfg[group]
+    node = {"symbolic_regressor": "dynamics_model.regressor", "symbolic_residual": "dynamics_model"}.get(group, group)
+    node = omegaconf.OmegaConf.select(cfg, node)
     assert omegaconf.OmegaConf.to_container(node, resolve=True, throw_on_missing=False)  # interpolations resolve
     for key, value in SELECTS[(group, option)].items():
         assert omegaconf.OmegaConf.select(cfg, key) == value, key

@@ -16,7 +16,7 @@ def test_model_error_writes_rows_per_model_size_seed_resumes_and_aggregates(tmp_
     table = sweep_rows(out)
     assert len(table) == 6
     assert list(table[0]) == ["model", "size", "seed", "mse", "mse_x", "mse_x_dot", "mse_theta", "mse_theta_dot",
-                              "train_s", "elites"]
+                              "train_s", "elites", "mse_laws", "residual_outputs"]
     assert all(list(r) == list(table[0]) for r in table)
     assert {(r["model"], r["size"]) for r in table} == {(m, s) for m in ("symbolic", "mlp", "sindy") for s in (10, 25)}
     for r in table:

@@ -95,3 +95,15 @@ def test_second_round_times_both_rounds_and_counts_the_laws_kept(tmp_path):
     assert row["first_s"] > 0 and row["second_s"] > 0
     assert abs(row["ratio"] * row["first_s"] - row["second_s"]) <= 0.01  # the ratio of the rounded seconds
     assert "| toy_1d | 0 |" in (out / "second_round_summary.md").read_text()
+
+
+def test_residual_learners_scores_the_laws_alone_and_each_learner_on_the_same_fit(tmp_path):
+    out = tmp_path / "out"
+    run_script("residual_learners.py", ["seed=0", "overrides=pets_cartpole", "measure.size=80", "measure.eval_size=200",
+                                        "++dynamics_model.regressor.max_length=5", f"measure.out={out}",
+                                        f"root_dir={tmp_path / 'exp'}", *TINY_SYMBOLIC], tmp_path)
+    table = sweep_rows(out)
+    assert [r["learner"] for r in table] == ["laws alone", "mlp", "trees"]
+    assert all(np.isfinite(r["L"]) and r["L"] >= 0 for r in table)
+    assert table[2]["outputs"] == 7 * 4  # trees on every output of every member (4 observations, no reward)
+    assert (out / "residual_learners_summary.md").read_text().count("| cartpole_continuous |") == 3

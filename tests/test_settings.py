@@ -106,10 +106,10 @@ def test_the_fit_settings_of_a_direct_caller_are_the_shipped_models():
     assert all(getattr(direct, f) == getattr(model, f) for f in fields)
 
 
-def test_the_composed_node_has_at_most_25_keys_outside_the_regressor():
+def test_the_composed_node_has_at_most_25_keys_outside_the_regressor_and_residual_nodes():
     cfg = omegaconf.OmegaConf.structured(settings.SymbolicEnsembleConfig)
     keys = [f"{g}.{k}" for g in settings.GROUPS for k in cfg[g]]
-    keys += [k for k in cfg if k not in settings.GROUPS and k not in ("regressor", "_target_", "_recursive_")]
+    keys += [k for k in cfg if k not in settings.GROUPS and k not in ("regressor", "residual", "_target_", "_recursive_")]
     assert len(keys) <= 25, keys
 
 

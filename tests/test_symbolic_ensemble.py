@@ -349,7 +349,7 @@ def _document(trained, tmp_path):
 @pytest.mark.parametrize("corrupt, message", [
     (lambda text: text[: len(text) // 2], "cannot load"),
     (lambda text: "", "cannot load"),
-    (lambda text: text.replace('"version": 2', '"version": 99'), "version 99"),
+    (lambda text: text.replace('"version": 3', '"version": 99'), "version 99"),
     (lambda text: text.replace('"fronts": [', '"fronts": [[], '), "fronts must be"),
     (lambda text: text.replace('"se": ', '"se": "1e-3", "x": ', 1), "front entry"),
     (lambda text: text.replace('"format": "mbrl_symbolic.SymbolicEnsemble"', '"format": "pickle"'), "not a"),

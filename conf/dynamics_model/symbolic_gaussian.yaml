@@ -11,3 +11,5 @@ defaults:
 dynamics_model:
   noise:
     model: auto
+  # The noise models are fitted on the laws' residuals, so the means are the laws alone.
+  residual: null

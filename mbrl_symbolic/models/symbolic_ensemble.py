@@ -19,6 +19,7 @@ from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import RoundResult, canonical_rows, fit_round, model_fit_settings
 from mbrl_symbolic.persistence import ModelFileError, ModelState
 from mbrl_symbolic.regressors import RegressorCfg, checked_regressor
+from mbrl_symbolic.residuals import DEFAULT_LEARNER, ResidualCfg, Residuals, WithResiduals, build_learner, fit_residuals
 from mbrl_symbolic.settings import build_groups, cpu_count
 from mbrl_symbolic.report import log_elites, markdown, report
 from mbrl_symbolic.variables import model_variables
@@ -45,6 +46,9 @@ class SymbolicEnsemble(Ensemble):
     :meth:`update` collects the trainer's bootstrap batches and the first prediction after new rows calls
     :meth:`fit` on them (later epochs fit nothing). Elites rank on the trainer's evaluation data.
 
+    Each member's output is its law plus a learned residual where held-out rows show the law
+    leaves much unexplained, a pure law elsewhere (:mod:`mbrl_symbolic.residuals`).
+
     Predictions run as traced torch graphs (differentiable in inputs and constants, one
     ``nn.Parameter``) or, for the planner, one compiled C function, behind a guard that keeps NaN,
     inf and runaway values from the planner. ``forward`` maps (B, in) or (E, B, in) to (E, B, out)
@@ -58,6 +62,9 @@ class SymbolicEnsemble(Ensemble):
         ensemble_size (int): members. Defaults to 7.
         propagation_method (str, optional): MBRL-lib's propagation method. Defaults to ``random_model``.
         seed (int): fit (member, output) of round r is seeded from (seed, member, output, r).
+        residual (dict or DictConfig, optional): a residual learner node
+            (:mod:`mbrl_symbolic.residuals`; defaults to :class:`~mbrl_symbolic.residuals.MLPLearner`),
+            None for laws alone. Gaussian members (``noise.model`` set) are laws alone.
         variables, budget, selection, reuse, backend, priors, noise: the groups of
             :mod:`mbrl_symbolic.settings`, each a dataclass, a mapping or None (defaults).
     """
@@ -66,7 +73,7 @@ class SymbolicEnsemble(Ensemble):
                  ensemble_size: int = 7, propagation_method: Optional[str] = "random_model", seed: int = 0,
                  variables: GroupValue = None, budget: GroupValue = None, selection: GroupValue = None,
                  reuse: GroupValue = None, backend: GroupValue = None, priors: GroupValue = None,
-                 noise: GroupValue = None):
+                 noise: GroupValue = None, residual: Optional[ResidualCfg] = DEFAULT_LEARNER):
         check_choice("dynamics_model.propagation_method", propagation_method, propagation.METHODS)
         g = build_groups(dict(variables=variables, budget=budget, selection=selection, reuse=reuse, backend=backend,
                               priors=priors, noise=noise))
@@ -86,6 +93,13 @@ class SymbolicEnsemble(Ensemble):
 
         self.constants = nn.Parameter(torch.zeros(0, dtype=torch.float64, device=self.device))
         self.guard = OutputGuard(out_size)
+        self._learner = build_learner(residual)
+        if self._learner is not None and g.noise.model is not None:
+            log.warning("dynamics_model.residual is not used with dynamics_model.noise.model=%s: the noise models are "
+                        "fitted on the laws' residuals, so the means are the laws alone; set dynamics_model.residual="
+                        "null to silence this", g.noise.model.value)
+            self._learner = None
+        self._residuals: Optional[Residuals] = None
         self.to(self.device)
         self.elite_models: List[int] = list(range(ensemble_size))
         self.fit_rounds = self.dropped_rows = self.time_bound_fits = 0
@@ -101,12 +115,14 @@ class SymbolicEnsemble(Ensemble):
         self._noise = None if g.noise.model is None else LogVariance(zero, self.device)
 
     # ------------------------------------------------------------------ expressions
-    def _set_expressions(self, members: List[List[Expression]]):
+    def _set_expressions(self, members: List[List[Expression]], residuals: Optional[Residuals] = None):
         evaluator = self.evaluator_cls(members)
         values = torch.tensor(evaluator.initial_constants, dtype=torch.float64, device=self.device)
         if self._evaluator is not None and evaluator.members == self._evaluator.members \
-                and torch.equal(values, self.constants.detach()):
+                and torch.equal(values, self.constants.detach()) and residuals == self._residuals:
             return  # e.g. the trainer restoring the best state of this round: nothing changes
+        self._residuals = residuals
+        evaluator = evaluator if residuals is None else WithResiduals(evaluator, residuals)
         # Resizing .data keeps the Parameter object, which the trainer's optimizer holds.
         self.constants.data = values
         self._evaluator = evaluator
@@ -126,8 +142,9 @@ class SymbolicEnsemble(Ensemble):
         super()._apply(fn, recurse)
         if "constants" in self._parameters:  # Ensemble.__init__ moves the model before it exists
             self.device = self.constants.device
-            if self.__dict__.get("_noise") is not None:
-                self._noise.to(self.device)
+            for part in ("_noise", "_residuals"):
+                if self.__dict__.get(part) is not None:
+                    getattr(self, part).to(self.device)
         return self
 
     # ------------------------------------------------------------------ training
@@ -148,7 +165,7 @@ class SymbolicEnsemble(Ensemble):
         names = [str(e.lhs) for e in self.variables.equations(self.expressions()[0])]
         result = fit_round(data, self.settings, seed=self.seed, round_index=self.fit_rounds,
                            time_limit=self.fit_time_limit, previous=previous, backend=self._backend, names=names)
-        self._set_expressions(result.members)
+        self._set_expressions(result.members, self._fit_residuals(result.members, data, names))
         if self._noise is not None:
             self._noise = LogVariance(result.logvars, self.device)
         self.fronts, self.errors, self.last_round = result.fronts, result.errors, result
@@ -162,14 +179,35 @@ class SymbolicEnsemble(Ensemble):
         self._pending.fitted(data)
         return self
 
-    def predict(self, x: Array, clip: bool = True) -> np.ndarray:
+    def _fit_residuals(self, members: List[List[Expression]], data, names: List[str]) -> Optional[Residuals]:
+        if self._learner is None:
+            return None
+        laws = self.evaluator_cls(members)
+        constants = torch.tensor(laws.initial_constants, dtype=torch.float64)
+        rows = []
+        with torch.no_grad():
+            for m, (x, y) in enumerate(data):
+                law = laws.member(m, torch.as_tensor(x, dtype=torch.float64), constants).numpy()
+                finite = np.isfinite(x).all(1) & np.isfinite(y).all(1) & np.isfinite(law).all(1)
+                rows.append((x[finite], y[finite], law[finite]))
+        seed = int(np.random.SeedSequence([self.seed, self.fit_rounds]).generate_state(1)[0])
+        return fit_residuals(self._learner, *zip(*rows), seed, self.device, names)
+
+    def predict(self, x: Array, clip: bool = True, residuals: bool = True) -> np.ndarray:
         """Every member's outputs on raw inputs ``x`` (N, in_size): (E, N, out_size) float64 means;
-        ``clip=False`` gives the expressions' own values, NaN and inf included."""
+        ``clip=False`` gives the expressions' own values, NaN and inf included; ``residuals=False``
+        the laws alone, without the members' residuals."""
         self._ensure_fitted()
         x = checked(torch.as_tensor(x, dtype=torch.float64), self.in_size, self.num_members, 2)
+        evaluator = self._evaluator.laws if isinstance(self._evaluator, WithResiduals) and not residuals \
+            else self._evaluator
         with torch.no_grad():
-            out = torch.stack([self._evaluator.member(m, x, self.constants) for m in range(self.num_members)])
+            out = torch.stack([evaluator.member(m, x, self.constants) for m in range(self.num_members)])
             return (self.guard(out) if clip else out).cpu().numpy()
+
+    def residual_outputs(self) -> int:
+        """How many (member, output) pairs carry a residual (0: the laws alone)."""
+        return 0 if self._residuals is None else int(self._residuals.keep.sum())
 
     def update(self, model_in: torch.Tensor, optimizer: Optional[torch.optim.Optimizer] = None,
                target: Optional[torch.Tensor] = None) -> Tuple[float, Dict[str, Any]]:
@@ -240,7 +278,8 @@ class SymbolicEnsemble(Ensemble):
         g = self.guard
         state = ModelState(self.expressions(), list(self.elite_models), g.output_low.tolist(), g.output_high.tolist(),
                            g.output_fallback.tolist(), self.fit_rounds, self._pending.fingerprint, self.fronts,
-                           self.errors, self.noise_expressions())
+                           self.errors, self.noise_expressions(),
+                           None if self._residuals is None else self._residuals.to_json())
         return persistence.to_document(state, self.in_size, self.out_size)
 
     def set_extra_state(self, state: Dict[str, Any]):
@@ -248,7 +287,14 @@ class SymbolicEnsemble(Ensemble):
         if (self._noise is not None) != bool(parsed.logvars):  # checked before anything changes
             raise ModelFileError("the file's noise model (logvars) does not fit this model: a probabilistic model "
                                  "needs one, a deterministic one must have none")
-        self._set_expressions(parsed.members)
+        residuals = None
+        if parsed.residuals is not None:
+            try:
+                residuals = Residuals.from_json(parsed.residuals, self.num_members, self.in_size, self.out_size,
+                                                self.device)
+            except ValueError as e:
+                raise ModelFileError(str(e)) from e
+        self._set_expressions(parsed.members, residuals)
         self.elite_models = parsed.elite_models
         for name in ("output_low", "output_high", "output_fallback"):
             getattr(self.guard, name).copy_(torch.tensor(getattr(parsed, name), dtype=torch.float64))
@@ -297,4 +343,4 @@ class SymbolicEnsemble(Ensemble):
         held_out = () if last is None else (last.inside, last.beyond)
         return report(self.expressions(), self.elite_models, self.variables, self.fit_rounds, digits,
                       self.fronts, self.noise_expressions(), held_out, () if last is None else last.reward_laws,
-                      self.time_bound_fits)
+                      self.time_bound_fits, None if self._residuals is None else self._residuals.explained())

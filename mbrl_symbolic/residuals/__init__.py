@@ -1,0 +1,11 @@
+"""Residual members: a learned correction of what each member's laws leave on its rows, kept per
+output only where held-out rows show it helps. The protocol (:mod:`.base`), one file per learner
+(:mod:`.mlp`), the per-member judge and fade (:mod:`.members`) and the evaluator that adds them to
+the laws (:mod:`.evaluator`)."""
+from .base import DEFAULT_LEARNER, Fitted, ResidualCfg, ResidualFunction, ResidualLearner, build_learner
+from .evaluator import WithResiduals
+from .members import Residuals, fit_residuals
+from .mlp import MemberMLPs, MLPLearner
+
+__all__ = ["DEFAULT_LEARNER", "Fitted", "ResidualCfg", "build_learner", "MLPLearner", "MemberMLPs", "ResidualFunction", "ResidualLearner", "Residuals",
+           "WithResiduals", "fit_residuals"]

@@ -1,0 +1,187 @@
+"""Residuals as small multilayer perceptrons, one per member, trained side by side in torch."""
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from mbrl_symbolic.checks import check_number
+
+from .base import KEY, Fitted, ResidualFunction, ResidualLearner, float_lists, nested
+
+# Held-out loss is checked this often (optimizer steps); the fit stops after PATIENCE checks
+# without a 0.1 % improvement and keeps the best check's weights, but not within the first
+# MIN_SHARE of max_steps: a network often sits on a plateau for its first few hundred steps.
+CHECK_EVERY = 100
+PATIENCE = 5
+MIN_SHARE = 0.2
+
+
+class MemberMLPs(ResidualFunction):
+    """Member ``m``'s residual: ``scale * mlp_m((x - mean_m) / std_m)``, SiLU hidden layers.
+
+    Args:
+        mean, std: (E, D) each member's input standardisation.
+        weights: per layer (E, d_in, d_out); biases: per layer (E, d_out).
+        scale: (out,) the residual targets' standard deviation per output.
+    """
+
+    kind = "mlp"
+
+    def __init__(self, mean: torch.Tensor, std: torch.Tensor, weights: Sequence[torch.Tensor],
+                 biases: Sequence[torch.Tensor], scale: torch.Tensor):
+        self.mean, self.std, self.scale = mean, std, scale
+        self.weights, self.biases = list(weights), list(biases)
+        self._cast: Dict[torch.dtype, List[torch.Tensor]] = {}
+
+    def _params(self, dtype: torch.dtype) -> List[torch.Tensor]:
+        # The planner calls in float32: cast once per dtype rather than on every call.
+        if dtype not in self._cast:
+            self._cast[dtype] = [t.to(dtype) for t in [self.mean, self.std, self.scale, *self.weights, *self.biases]]
+        return self._cast[dtype]
+
+    def member(self, m: int, x: torch.Tensor) -> torch.Tensor:
+        mean, std, scale, *rest = self._params(x.dtype)
+        layers = len(self.weights)
+        h = (x - mean[m]) / std[m]
+        for i, (w, b) in enumerate(zip(rest[:layers], rest[layers:])):
+            h = torch.addmm(b[m], h, w[m])
+            if i < layers - 1:
+                h = F.silu(h)
+        return h * scale
+
+    def to(self, device: torch.device) -> "MemberMLPs":
+        self.mean, self.std, self.scale = (t.to(device) for t in (self.mean, self.std, self.scale))
+        self.weights = [w.to(device) for w in self.weights]
+        self.biases = [b.to(device) for b in self.biases]
+        self._cast = {}
+        return self
+
+    def to_json(self) -> Dict[str, Any]:
+        return {"kind": self.kind, "mean": nested(self.mean), "std": nested(self.std), "scale": nested(self.scale),
+                "weights": [nested(w) for w in self.weights], "biases": [nested(b) for b in self.biases]}
+
+    @staticmethod
+    def from_json(doc: Dict[str, Any], members: int, in_size: int, out_size: int) -> "MemberMLPs":
+        """Checks every array's shape and values; raises ValueError."""
+        weights, biases = doc.get("weights"), doc.get("biases")
+        if not isinstance(weights, list) or not isinstance(biases, list) or not weights or len(weights) != len(biases):
+            raise ValueError("residual weights and biases must be equally long, non-empty lists of layers")
+        mean = float_lists(doc.get("mean"), (members, in_size), "mean")
+        std = float_lists(doc.get("std"), (members, in_size), "std")
+        scale = float_lists(doc.get("scale"), (out_size,), "scale")
+        w, b, width = [], [], in_size
+        for i, (wi, bi) in enumerate(zip(weights, biases)):
+            last = i == len(weights) - 1
+            units = out_size if last else np.shape(bi)[-1] if np.ndim(bi) == 2 else -1
+            w.append(float_lists(wi, (members, width, units), f"weights[{i}]"))
+            b.append(float_lists(bi, (members, units), f"biases[{i}]"))
+            width = units
+        if np.any(std <= 0):
+            raise ValueError("residual std must be positive")
+        as_t = lambda a: torch.from_numpy(a)  # noqa: E731
+        return MemberMLPs(as_t(mean), as_t(std), [as_t(a) for a in w], [as_t(a) for a in b], as_t(scale))
+
+
+class MLPLearner(ResidualLearner):
+    """Fits every member's :class:`MemberMLPs` at once with Adam on mini-batches of its own rows.
+
+    The loss is the mean squared error on standardised residual targets plus ``penalty`` times the
+    mean square of the prediction, which keeps the residual no larger than the data ask for (the
+    laws stay the main explanation). With validation masks it trains until the held-out loss
+    stops improving and keeps its best weights; with ``steps`` it trains exactly that long.
+
+    Args:
+        hid_size (int): units per hidden layer; the planner evaluates every row through it, so it
+            sets the residual's share of planning time.
+        num_layers (int): hidden layers.
+        max_steps (int): the most optimizer steps; the held-out loss usually stops a fit earlier.
+        penalty (float): weight of the residual's mean square in the loss; raise it to lean more on
+            the laws.
+        batch_size (int): rows per member and step.
+        lr (float): Adam's learning rate.
+        min_gain, min_r2_gain (float): how an output's residual is judged
+            (:class:`~mbrl_symbolic.residuals.ResidualLearner`).
+    """
+
+    def __init__(self, hid_size: int = 64, num_layers: int = 2, max_steps: int = 5000, penalty: float = 0.01,
+                 batch_size: int = 256, lr: float = 3e-3, min_gain: float = 0.1, min_r2_gain: float = 1e-3):
+        super().__init__(min_gain, min_r2_gain)
+        for key, value in (("hid_size", hid_size), ("num_layers", num_layers), ("max_steps", max_steps),
+                           ("batch_size", batch_size)):
+            check_number(f"{KEY}.{key}", value, low=1, integer=True)
+        check_number(f"{KEY}.penalty", penalty, low=0)
+        check_number(f"{KEY}.lr", lr, low=0, strict=True)
+        self.hid_size, self.num_layers, self.max_steps = int(hid_size), int(num_layers), int(max_steps)
+        self.penalty, self.batch_size, self.lr = float(penalty), int(batch_size), float(lr)
+
+    def fit(self, inputs: Sequence[np.ndarray], targets: Sequence[np.ndarray], seed: int,
+            validation: Optional[Sequence[np.ndarray]] = None, steps: Optional[int] = None) -> Fitted:
+        # A round starts inside MBRL-lib's evaluation, under torch.no_grad.
+        with torch.enable_grad():
+            return self._fit(inputs, targets, seed, validation, steps)
+
+    def _fit(self, inputs: Sequence[np.ndarray], targets: Sequence[np.ndarray], seed: int,
+             validation: Optional[Sequence[np.ndarray]], steps: Optional[int]) -> Fitted:
+        members, width, out = len(inputs), inputs[0].shape[1], targets[0].shape[1]
+        gen = torch.Generator().manual_seed(int(seed))
+        mean = torch.as_tensor(np.stack([a.mean(0) for a in inputs]))
+        std = torch.as_tensor(np.stack([a.std(0) for a in inputs]))
+        std = torch.where(std > 1e-12, std, torch.ones_like(std))
+        scale = torch.as_tensor(np.concatenate(targets).std(0))
+        scale = torch.where(scale > 1e-300, scale, torch.ones_like(scale))
+        # Training runs in float32, as the planner does; standardised once, rows padded to one block.
+        n = max(len(a) for a in inputs)
+        x = torch.zeros(members, n, width)
+        y = torch.zeros(members, n, out)
+        for m, (a, t) in enumerate(zip(inputs, targets)):
+            x[m, :len(a)] = ((torch.as_tensor(a) - mean[m]) / std[m]).float()
+            y[m, :len(a)] = (torch.as_tensor(t) / scale).float()
+        held = [torch.as_tensor(v) if validation is not None else torch.zeros(len(a), dtype=torch.bool)
+                for a, v in zip(inputs, validation or [None] * members)]
+        train = [(~h).nonzero().squeeze(1) for h in held]
+        count = torch.tensor([len(t) for t in train], dtype=torch.float32).unsqueeze(1)
+        train_rows = torch.stack([torch.cat([t, t.new_zeros(n - len(t))]) for t in train])  # (E, n), padded
+        sizes = [width] + [self.hid_size] * self.num_layers + [out]
+        params = [((torch.rand(members, a, b, generator=gen) * 2 - 1) / a ** 0.5).requires_grad_()
+                  for a, b in zip(sizes[:-1], sizes[1:])]
+        params += [torch.zeros(members, 1, b, requires_grad=True) for b in sizes[1:]]
+        layers = len(sizes) - 1
+        optimizer = torch.optim.Adam(params, lr=self.lr)
+        limit = self.max_steps if steps is None else int(steps)
+        best, best_step, best_state, stale, step = np.inf, 0, None, 0, 0
+        every = torch.arange(members).unsqueeze(1)
+        while step < limit:
+            k = (torch.rand(members, self.batch_size, generator=gen) * count).long()
+            rows = train_rows.gather(1, k)
+            h = _forward(x[every, rows], params[:layers], params[layers:])
+            loss = ((h - y[every, rows]) ** 2).mean() + self.penalty * (h ** 2).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            step += 1
+            if validation is not None and step % CHECK_EVERY == 0:
+                with torch.no_grad():
+                    error = sum(float(((_forward(x[m:m + 1, h], [w[m:m + 1] for w in params[:layers]],
+                                                 [b[m:m + 1] for b in params[layers:]]) - y[m:m + 1, h]) ** 2).mean())
+                                for m, h in enumerate(held))
+                if error < best * 0.999:
+                    stale = 0
+                    best, best_step, best_state = error, step, [t.detach().clone() for t in params]
+                else:
+                    stale += 1
+                    if stale >= PATIENCE and step >= MIN_SHARE * limit:
+                        break
+        final = [t.detach() for t in params] if best_state is None else best_state
+        final = [t.double() for t in final]
+        function = MemberMLPs(mean, std, final[:layers], [b.squeeze(1) for b in final[layers:]], scale)
+        return Fitted(function, step if best_state is None else best_step)
+
+
+def _forward(h: torch.Tensor, weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor]) -> torch.Tensor:
+    """Every member's network on its own rows: ``h`` (E, B, d_in) to (E, B, out)."""
+    for i, (w, b) in enumerate(zip(weights, biases)):
+        h = torch.baddbmm(b, h, w)
+        if i < len(weights) - 1:
+            h = F.silu(h)
+    return h

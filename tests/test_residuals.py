@@ -1,0 +1,176 @@
+"""Residual members: a learned correction where a law leaves its rows unexplained, none where it
+explains them, fading beyond the data, through every prediction path and the model file."""
+import json
+
+import mbrl.models
+import mbrl.util.common
+import numpy as np
+import omegaconf
+import pytest
+import torch
+from mbrl.util.replay_buffer import ReplayBuffer
+
+from conftest import TINY_OPERON
+from mbrl_symbolic import ModelFileError, SymbolicEnsemble
+from mbrl_symbolic.checks import ConfigError
+from mbrl_symbolic.persistence import MODEL_FNAME
+from mbrl_symbolic.residuals import DEFAULT_LEARNER, MLPLearner, fit_residuals
+from mbrl_symbolic.residuals.members import held_out_rows
+
+# obs (x, v), action u. x' = 0.5 x + u is a short law; v' has a step at x = 0.3 that no operator of
+# the search writes, so every law the search finds leaves rows unexplained around it.
+EXACT = "0.5*obs_0 + act_0"
+# Laws of at most 7 nodes cannot approximate the step closely either.
+SHORT_LAWS = dict(TINY_OPERON, max_length=7)
+
+
+def system(n, seed):
+    x = np.random.default_rng(seed).uniform(-1, 1, (n, 3))
+    return x, np.stack([0.5 * x[:, 0] + x[:, 2], 0.3 * x[:, 0] + (x[:, 0] > 0.3) + 0.2 * x[:, 1]], 1)
+
+
+def make(residual=DEFAULT_LEARNER, **groups):
+    return SymbolicEnsemble(3, 2, "cpu", SHORT_LAWS, ensemble_size=3, propagation_method="random_model",
+                            variables=dict(learned_rewards=False, target_is_delta=False),
+                            selection=dict(alternative_symbols=None), priors=dict(known_equations={"obs_0": EXACT}),
+                            residual=residual, **groups)
+
+
+@pytest.fixture(scope="module")
+def kinked():
+    torch.manual_seed(0)
+    return make().fit(*system(600, 0))
+
+
+def test_a_law_with_a_step_carries_a_residual_that_captures_it(kinked):
+    keep = kinked._residuals.keep
+    assert keep[:, 1].any() and not keep[:, 0].any()  # the known, exact law stays pure
+    x, y = system(2000, 1)
+    with_residual = ((kinked.predict(x) - y)[..., 1] ** 2).mean()
+    laws_only = ((kinked.predict(x, residuals=False) - y)[..., 1] ** 2).mean()
+    assert with_residual < 0.8 * laws_only
+
+
+def test_mbrl_libs_trainer_fits_the_residual_inside_its_evaluation(tmp_path):
+    # PETS' round: ModelTrainer collects batches, then evaluates under torch.no_grad, where the
+    # first prediction fits the laws and trains the residual.
+    wrapper = mbrl.models.OneDTransitionRewardModel(make(), target_is_delta=False, normalize=False,
+                                                    learned_rewards=False, num_elites=2)
+    buffer = ReplayBuffer(1500, (2,), (1,), rng=np.random.default_rng(0))
+    x, y = system(1500, 0)
+    for row, nxt in zip(x, y):
+        buffer.add(row[:2].astype(np.float32), row[2:].astype(np.float32), nxt.astype(np.float32), 0.0, False, False)
+    cfg = omegaconf.OmegaConf.create({"model_batch_size": 64, "validation_ratio": 0.2, "num_epochs_train_model": 2,
+                                      "patience": 2})
+    trainer = mbrl.models.ModelTrainer(wrapper, optim_lr=1e-3)
+    mbrl.util.common.train_model_and_save_model_and_data(wrapper, trainer, cfg, buffer, work_dir=tmp_path)
+    assert wrapper.model.residual_outputs() > 0
+    assert "residual adds" in (tmp_path / "equations.md").read_text()
+
+
+def test_the_residual_fades_beyond_the_data(kinked):
+    far = np.array([[6.0, 0.0, 0.0], [0.0, -7.0, 0.5]])
+    np.testing.assert_allclose(kinked.predict(far), kinked.predict(far, residuals=False), rtol=0, atol=1e-12)
+
+
+def test_the_report_says_what_the_law_leaves(kinked, tmp_path):
+    kinked.save(tmp_path)
+    entry = json.loads((tmp_path / "equations.json").read_text())["members"][0]["explained"]
+    assert entry["obs_0'"] == {"law": 1.0, "residual": False, "residual_adds": 0.0}
+    assert "that the law explains" in (tmp_path / "equations.md").read_text()
+
+
+def test_a_smooth_law_stays_pure():
+    x = np.random.default_rng(2).uniform(-1, 1, (300, 3))
+    y = np.stack([0.5 * x[:, 0] + x[:, 2], 0.9 * x[:, 1] - 0.2 * x[:, 0]], 1)
+    model = make().fit(x, y)
+    assert model.residual_outputs() == 0
+    np.testing.assert_array_equal(model.predict(x), model.predict(x, residuals=False))
+
+
+def test_every_prediction_path_adds_the_residual(kinked):
+    x = torch.as_tensor(system(500, 3)[0])
+    members = torch.as_tensor(kinked.predict(x))
+    positions = torch.arange(500) % len(kinked.elite_models)
+    kinked.propagation_method = "fixed_model"  # routes by the positions given (random_model draws its own)
+    for dtype, tol in ((torch.float64, 1e-9), (torch.float32, 1e-4)):  # the planner's calls are float32
+        with torch.no_grad():
+            mean, _ = kinked.forward(x.to(dtype), propagation_indices=positions)
+        elites = torch.as_tensor(kinked.elite_models)[positions]
+        expected = members[elites, torch.arange(500)]
+        torch.testing.assert_close(mean.double(), expected, rtol=tol, atol=tol)
+    kinked.propagation_method = "random_model"
+    every, _ = kinked.forward(x, use_propagation=False)
+    torch.testing.assert_close(every, members)
+
+
+def test_a_model_file_with_residuals_loads_and_predicts_identically(kinked, tmp_path):
+    kinked.save(tmp_path)
+    loaded = make(residual=None)  # a file's residuals load into any model
+    loaded.load(tmp_path)
+    x = system(300, 4)[0]
+    np.testing.assert_array_equal(loaded.predict(x), kinked.predict(x))
+    assert loaded.residual_outputs() == kinked.residual_outputs() > 0
+    restored = make(residual=None)
+    restored.load_state_dict(kinked.state_dict())
+    np.testing.assert_array_equal(restored.predict(x), kinked.predict(x))
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda r: r.update(keep=[[True]]), "keep must be 3 lists of 2 booleans"),
+    (lambda r: r["function"]["weights"][0][0][0].__setitem__(0, "x"), "weights"),
+    (lambda r: r["function"].update(kind="trees"), "kind 'mlp'"),
+    (lambda r: r.update(low=[[0.0]]), "low"),
+])
+def test_a_broken_residual_in_a_model_file_is_refused(kinked, tmp_path, change, message):
+    kinked.save(tmp_path)
+    doc = json.loads((tmp_path / MODEL_FNAME).read_text())
+    change(doc["residuals"])
+    (tmp_path / MODEL_FNAME).write_text(json.dumps(doc))
+    with pytest.raises(ModelFileError, match=message):
+        make().load(tmp_path)
+
+
+def test_held_out_rows_hold_out_every_copy_of_a_row():
+    x = np.repeat(np.arange(50.0)[:, None], 3, axis=0)  # bootstrap rows repeat
+    mask = held_out_rows(x, np.random.default_rng(0))
+    held, trained = set(x[mask, 0]), set(x[~mask, 0])
+    assert held and not held & trained and len(held) == 10
+
+
+def test_too_few_rows_give_no_residual():
+    x = np.random.default_rng(0).uniform(-1, 1, (20, 2))
+    r = np.sign(x[:, :1])
+    assert fit_residuals(MLPLearner(max_steps=10), [x], [r], [np.zeros_like(r)], 0, torch.device("cpu")) is None
+
+
+MLP = "mbrl_symbolic.residuals.MLPLearner"
+
+
+@pytest.mark.parametrize("residual, message", [
+    ({"_target_": MLP, "hid_size": 0}, "residual.hid_size must be an integer"),
+    ({"_target_": MLP, "min_gain": 1.5}, r"residual.min_gain must be a number in \[0, 1\]"),
+    ({"_target_": MLP, "width": 3}, "residual: .*width"),
+    ({"_target_": "mbrl_symbolic.regressors.SINDyRegressor"}, "must be a mbrl_symbolic.residuals.ResidualLearner"),
+    ({"hid_size": 3}, "needs a _target_"),
+])
+def test_bad_residual_settings_are_configuration_errors(residual, message):
+    with pytest.raises(ConfigError, match=message):
+        make(residual=residual)
+
+
+def test_gaussian_members_are_laws_alone_and_say_so(caplog):
+    model = make(noise={"model": "constant"})
+    assert "dynamics_model.residual is not used with dynamics_model.noise.model=constant" in caplog.text
+    model.fit(*system(200, 0))
+    assert model.residual_outputs() == 0
+
+
+def test_the_shipped_node_is_the_learners_own_defaults():
+    import inspect
+    import yaml
+    from pathlib import Path
+
+    node = yaml.safe_load((Path(__file__).parents[1] / "conf" / "symbolic_residual" / "mlp.yaml").read_text())
+    defaults = {k: p.default for k, p in inspect.signature(MLPLearner).parameters.items()}
+    assert node.pop("_target_") == MLP and node == defaults
