@@ -31,6 +31,8 @@ def test_the_settings_the_readme_names_exist():
     regressor = omegaconf.OmegaConf.load(ROOT / "mbrl_symbolic" / "conf" / "symbolic_regressor" / "operon.yaml")
     known = {f"{group}.{f.name}" for group, cls in settings.GROUPS.items() for f in settings.fields(cls)}
     known |= {f"regressor.{key}" for key in regressor if key != "defaults"}
+    residual = omegaconf.OmegaConf.load(ROOT / "mbrl_symbolic" / "conf" / "symbolic_residual" / "mlp.yaml")
+    known |= {"residual"} | {f"residual.{key}" for key in residual if key != "_target_"}
     named = re.findall(r"^\| `([a-z_.]+)` \|", _section("Settings users change most"), re.M)
     assert len(named) == 8 and set(named) <= known, set(named) - known
 
