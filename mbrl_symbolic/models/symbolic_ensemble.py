@@ -19,7 +19,8 @@ from mbrl_symbolic.expression import Expression
 from mbrl_symbolic.fitting import RoundResult, canonical_rows, fit_round, model_fit_settings
 from mbrl_symbolic.persistence import ModelFileError, ModelState
 from mbrl_symbolic.regressors import RegressorCfg, checked_regressor
-from mbrl_symbolic.residuals import DEFAULT_LEARNER, ResidualCfg, Residuals, WithResiduals, build_learner, fit_residuals
+from mbrl_symbolic.residuals import (DEFAULT_LEARNER, ResidualCfg, Residuals, WithResiduals, build_learner,
+                                    fit_member_residuals)
 from mbrl_symbolic.settings import build_groups, cpu_count
 from mbrl_symbolic.report import log_elites, markdown, report
 from mbrl_symbolic.variables import model_variables
@@ -165,7 +166,9 @@ class SymbolicEnsemble(Ensemble):
         names = [str(e.lhs) for e in self.variables.equations(self.expressions()[0])]
         result = fit_round(data, self.settings, seed=self.seed, round_index=self.fit_rounds,
                            time_limit=self.fit_time_limit, previous=previous, backend=self._backend, names=names)
-        self._set_expressions(result.members, self._fit_residuals(result.members, data, names))
+        residuals = None if self._learner is None else fit_member_residuals(
+            self._learner, self.evaluator_cls(result.members), data, (self.seed, self.fit_rounds), self.device, names)
+        self._set_expressions(result.members, residuals)
         if self._noise is not None:
             self._noise = LogVariance(result.logvars, self.device)
         self.fronts, self.errors, self.last_round = result.fronts, result.errors, result
@@ -178,20 +181,6 @@ class SymbolicEnsemble(Ensemble):
         self.guard.nonfinite_outputs.zero_()
         self._pending.fitted(data)
         return self
-
-    def _fit_residuals(self, members: List[List[Expression]], data, names: List[str]) -> Optional[Residuals]:
-        if self._learner is None:
-            return None
-        laws = self.evaluator_cls(members)
-        constants = torch.tensor(laws.initial_constants, dtype=torch.float64)
-        rows = []
-        with torch.no_grad():
-            for m, (x, y) in enumerate(data):
-                law = laws.member(m, torch.as_tensor(x, dtype=torch.float64), constants).numpy()
-                finite = np.isfinite(x).all(1) & np.isfinite(y).all(1) & np.isfinite(law).all(1)
-                rows.append((x[finite], y[finite], law[finite]))
-        seed = int(np.random.SeedSequence([self.seed, self.fit_rounds]).generate_state(1)[0])
-        return fit_residuals(self._learner, *zip(*rows), seed, self.device, names)
 
     def predict(self, x: Array, clip: bool = True, residuals: bool = True) -> np.ndarray:
         """Every member's outputs on raw inputs ``x`` (N, in_size): (E, N, out_size) float64 means;

@@ -4,8 +4,8 @@ output only where held-out rows show it helps. The protocol (:mod:`.base`), one 
 the laws (:mod:`.evaluator`)."""
 from .base import DEFAULT_LEARNER, Fitted, ResidualCfg, ResidualFunction, ResidualLearner, build_learner
 from .evaluator import WithResiduals
-from .members import Residuals, fit_residuals
+from .members import Residuals, fit_member_residuals, fit_residuals
 from .mlp import MemberMLPs, MLPLearner
 
-__all__ = ["DEFAULT_LEARNER", "Fitted", "ResidualCfg", "build_learner", "MLPLearner", "MemberMLPs", "ResidualFunction", "ResidualLearner", "Residuals",
-           "WithResiduals", "fit_residuals"]
+__all__ = ["DEFAULT_LEARNER", "Fitted", "MLPLearner", "MemberMLPs", "ResidualCfg", "ResidualFunction", "ResidualLearner",
+           "Residuals", "WithResiduals", "build_learner", "fit_member_residuals", "fit_residuals"]

@@ -2,12 +2,12 @@
 rows the residual was not trained on, and the residual itself, fading beyond the member's data."""
 import logging
 import time
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
 
-from mbrl_symbolic.evaluation import DataSupport
+from mbrl_symbolic.evaluation import DataSupport, Evaluator
 
 from .base import ResidualFunction, ResidualLearner, float_lists
 
@@ -163,3 +163,20 @@ def fit_residuals(learner: ResidualLearner, inputs: Sequence[np.ndarray], target
              keep.sum(), keep.size, time.perf_counter() - start, first.steps)
     support = DataSupport.of(inputs, device)
     return Residuals(final.function.to(device), torch.as_tensor(keep, device=device), support, law_r2, with_r2)
+
+
+def fit_member_residuals(learner: ResidualLearner, laws: Evaluator, data: Sequence[Tuple[np.ndarray, np.ndarray]],
+                         seed: Tuple[int, int], device: torch.device, names: Sequence[str] = ()) -> Optional[Residuals]:
+    """:func:`fit_residuals` on each member's rows ``data[m]`` (inputs (N_m, D), targets (N_m, out))
+    and its laws ``laws`` (member ``m``'s at its initial constants), the rows where any of them is
+    not finite left out; ``seed``: (run seed, round)."""
+    constants = torch.tensor(laws.initial_constants, dtype=torch.float64)
+    rows = []
+    with torch.no_grad():
+        for m, (x, y) in enumerate(data):
+            law = laws.member(m, torch.as_tensor(x, dtype=torch.float64), constants).numpy()
+            finite = np.isfinite(x).all(1) & np.isfinite(y).all(1) & np.isfinite(law).all(1)
+            rows.append((x[finite], y[finite], law[finite]))
+    inputs, targets, predicted = zip(*rows)
+    state = int(np.random.SeedSequence(list(seed)).generate_state(1)[0])
+    return fit_residuals(learner, inputs, targets, predicted, state, device, names)
