@@ -39,8 +39,8 @@ class DataSupport:
 
     def weight(self, m: int, x: torch.Tensor) -> torch.Tensor:
         """Member ``m``'s weight on rows ``x`` (B, D): (B, 1), in ``x``'s dtype."""
-        excess = torch.clamp(torch.maximum(self.low[m] - x.to(torch.float64), x.to(torch.float64) - self.high[m]),
-                             min=0.0) / self.scale[m]
+        x64 = x.to(torch.float64)
+        excess = torch.clamp(torch.maximum(self.low[m] - x64, x64 - self.high[m]), min=0.0) / self.scale[m]
         return torch.exp(-0.5 * (excess ** 2).sum(dim=-1, keepdim=True)).to(x.dtype)
 
     def to_json(self) -> dict:

@@ -37,6 +37,7 @@ class Residuals:
                  law_r2: np.ndarray, with_residual_r2: np.ndarray):
         self.function, self.support = function, support
         self.keep = keep.to(torch.bool)
+        self._carrying = self.keep.any(dim=1).tolist()  # per member, read once, not on every planner call
         self.law_r2, self.with_residual_r2 = np.asarray(law_r2, float), np.asarray(with_residual_r2, float)
 
     def member(self, m: int, x: torch.Tensor) -> torch.Tensor:
@@ -47,7 +48,7 @@ class Residuals:
         """Row ``i`` through member ``members[positions[i]]``: (B, out)."""
         out = x.new_zeros(x.shape[0], self.keep.shape[1])
         for k, m in enumerate(members):
-            if not bool(self.keep[m].any()):
+            if not self._carrying[m]:
                 continue
             rows = (positions == k).nonzero().squeeze(1)
             if rows.numel():
