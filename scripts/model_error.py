@@ -6,10 +6,15 @@ keys, such as `overrides.env=gym___Pendulum-v1`), build the model of `dynamics_m
 sindy, ...), train it with one PETS training round (MBRL-lib's ModelTrainer) and score it on a fixed
 evaluation set of `measure.eval_size` random-policy transitions (seed `measure.eval_seed`). The
 score is the MSE of the next-state prediction (= of the state delta) per observation dimension,
-averaged over the elite members, and its mean over the dimensions (the paper's L). The evaluation
+averaged over the elite members, and its mean over the dimensions (the paper's L). `spread_rank`
+is how well the ensemble ranks its own errors there: per observation dimension, the Spearman
+correlation between the elite members' spread (the standard deviation of their mean predictions)
+and the absolute error of their mean, then the median over the dimensions (a dimension whose
+spread is the same on every row ranks nothing and counts 0). The evaluation
 set is collected once per environment into `measure.out` and read back by every later job, so all
 jobs of a sweep, and of its resumed pieces, are scored on the same transitions. `measure.label`
 replaces the model's name in the `model` column (e.g. for a budget variant of one model).
+`model_error_spread_summary.md` tabulates `spread_rank` the same way.
 
 The symbolic rows of docs/notes/results_log.md section 1 (the MLP rows: `dynamics_model=mlp measure.size=2000`,
 and `measure.label=mlp_val0 overrides.validation_ratio=0`):
@@ -32,6 +37,7 @@ from typing import Dict, List
 
 import numpy as np
 import omegaconf
+import scipy.stats
 import torch
 
 import mbrl.types
@@ -84,6 +90,17 @@ def obs_names(cfg: omegaconf.DictConfig, env) -> List[str]:
     return names or [f"obs_{i}" for i in range(env.observation_space.shape[0])]
 
 
+def spread_rank(means: np.ndarray, target: np.ndarray) -> float:
+    """Median over dimensions of the Spearman correlation between the members' spread and the
+    absolute error of their mean; ``means`` (E, B, d) per member, ``target`` (B, d)."""
+    spread, error = means.std(axis=0), np.abs(means.mean(axis=0) - target)
+    rhos = []
+    for d in range(target.shape[1]):
+        rho = scipy.stats.spearmanr(spread[:, d], error[:, d]).statistic if np.ptp(spread[:, d]) > 0 else 0.0
+        rhos.append(0.0 if not np.isfinite(rho) else float(rho))
+    return float(np.median(rhos))
+
+
 def measure(cfg: omegaconf.DictConfig) -> dict:
     m, seed = cfg.measure, cfg.seed
     eval_batch = evaluation_set(cfg)
@@ -97,16 +114,20 @@ def measure(cfg: omegaconf.DictConfig) -> dict:
     score = score[..., : eval_batch.obs.shape[1]]  # the next state's dimensions (not a learned reward)
     elites = list(model.model.elite_models) if getattr(model.model, "elite_models", None) else list(range(len(model)))
     per_dim = score[elites].mean(dim=(0, 1)).double().cpu().numpy()
+    obs_size = eval_batch.obs.shape[1]
+    target = _common.model_targets(model, eval_batch)[..., :obs_size]
+    with torch.no_grad():
+        means = model.model.forward(_common.model_inputs(model, eval_batch.obs, eval_batch.act), use_propagation=False)[0]
+    rank = spread_rank(means[elites][..., :obs_size].double().cpu().numpy(), target)
     # The symbolic model's laws without their residuals, on the same rows (NaN for other models).
     laws = {"mse_laws": math.nan, "residual_outputs": 0}
     if isinstance(model.model, SymbolicEnsemble):
         x = _common.model_inputs(model, eval_batch.obs, eval_batch.act).double()
-        target = _common.model_targets(model, eval_batch)[..., : eval_batch.obs.shape[1]]
-        pred = model.model.predict(x, residuals=False)[elites][..., : target.shape[1]]
+        pred = model.model.predict(x, residuals=False)[elites][..., :obs_size]
         laws = {"mse_laws": float(((pred - target) ** 2).mean()), "residual_outputs": model.model.residual_outputs()}
     return {"model": m.label or _sweep.choice("dynamics_model"), "size": int(m.size), "seed": int(seed), "mse": float(per_dim.mean()),
             **{f"mse_{n}": float(v) for n, v in zip(obs_names(cfg, env), per_dim)}, "train_s": round(train_s, 2),
-            "elites": [int(e) for e in elites], **laws}
+            "spread_rank": rank, "elites": [int(e) for e in elites], **laws}
 
 
 def summarise(rows: List[Dict], out: pathlib.Path) -> None:
@@ -138,6 +159,14 @@ def summarise(rows: List[Dict], out: pathlib.Path) -> None:
     table = _common.markdown_table(["transitions", *models],
                                    [[n, *(_common.median_range(values(m, n)) for m in models)] for n in sizes])
     (out / "model_error_summary.md").write_text(table)
+    ranked = [r for r in rows if "(laws alone)" not in r["model"] and r.get("spread_rank") not in (None, "")]
+    if ranked:  # rows written before the spread was scored have none
+        rank_models = sorted({r["model"] for r in ranked})
+        spread = _common.markdown_table(["transitions", *rank_models], [
+            [n, *(_common.median_range([float(r["spread_rank"]) for r in _sweep.cells(ranked, model=m, size=n)], "{:.2f}")
+                  for m in rank_models)] for n in sizes])
+        (out / "model_error_spread_summary.md").write_text(spread)
+        table += "\nspread_rank (Spearman of the members' spread and the error of their mean):\n" + spread
     print(table + f"wrote {out / 'model_error.png'}")
 
 

@@ -4,8 +4,9 @@ laws plus each learner's residuals.
 One job per seed: `measure.size` random-policy transitions of the `overrides` env
 (`pets_inv_pendulum`'s by default; `overrides.env=gym___<env>` for another), the symbolic model's laws fitted on all of them (every member on
 the same rows, residuals off), then each learner of `measure.learners` trained on what the laws leave:
-- `mlp`: the shipped `mbrl_symbolic.residuals.MLPLearner`, judged per output on held-out rows
-  (`fit_residuals`), as a model round does;
+- `mlp`: the learner of `dynamics_model.residual` (the shipped `mbrl_symbolic.residuals.MLPLearner`
+  unless overridden, e.g. `dynamics_model.residual.hid_sizes=[32]`), judged per output on held-out rows
+  (`fit_residuals`), as a model round does, with the network width the held-out rows chose;
 - `trees`: scikit-learn's `HistGradientBoostingRegressor`, one per member and output, on every output
   (its own early stopping on a tenth of the rows), the well-kept alternative.
 L is the mean squared one-step error of the next observation over the elites, on `measure.eval_size`
@@ -26,7 +27,7 @@ import torch
 
 import _common
 import _sweep
-from mbrl_symbolic.residuals import MLPLearner, fit_residuals
+from mbrl_symbolic.residuals import build_learner, fit_residuals
 
 
 def trees(inputs: List[np.ndarray], left: List[np.ndarray], x: np.ndarray, seed: int) -> np.ndarray:
@@ -61,14 +62,17 @@ def measure(cfg: omegaconf.DictConfig) -> List[Dict]:
         return float(((pred[elites][..., :obs] - target) ** 2).mean())
 
     env_name = str(cfg.overrides.env)
-    rows = [{"env": env_name, "seed": seed, "learner": "laws alone", "L": score(laws_eval), "train_s": 0.0,
+    rows = [{"env": env_name, "seed": seed, "learner": "laws alone", "width": "-", "L": score(laws_eval), "train_s": 0.0,
              "outputs": 0}]
     members = len(laws_rows)
     for learner in m.learners:
         start = time.perf_counter()
+        width = "-"
         if learner == "mlp":
-            residuals = fit_residuals(MLPLearner(), [x] * members, [y] * members, list(laws_rows), seed,
+            shipped = build_learner(cfg.dynamics_model.residual)
+            residuals = fit_residuals(shipped, [x] * members, [y] * members, list(laws_rows), seed,
                                       torch.device("cpu"))
+            width = "-" if residuals is None else int(residuals.function.weights[0].shape[-1])
             with torch.no_grad():
                 add = 0 if residuals is None else np.stack([residuals.member(e, x_eval).numpy()
                                                              for e in range(members)])
@@ -78,15 +82,16 @@ def measure(cfg: omegaconf.DictConfig) -> List[Dict]:
             kept = add.shape[0] * add.shape[2]
         else:
             raise ValueError(f"measure.learners: unknown learner {learner!r} (mlp, trees)")
-        rows.append({"env": env_name, "seed": seed, "learner": learner, "L": score(laws_eval + add),
+        rows.append({"env": env_name, "seed": seed, "learner": learner, "width": width, "L": score(laws_eval + add),
                      "train_s": round(time.perf_counter() - start, 1), "outputs": kept})
     return rows
 
 
 def summarise(rows: List[Dict], out) -> None:
     table = _common.markdown_table(
-        ["env", "seed", "learner", "L", "member outputs with a residual", "training s"],
-        [[r["env"], r["seed"], r["learner"], f"{r['L']:.3g}", r["outputs"], r["train_s"]] for r in rows])
+        ["env", "seed", "learner", "network width", "L", "member outputs with a residual", "training s"],
+        [[r["env"], r["seed"], r["learner"], r.get("width", "-"), f"{r['L']:.3g}", r["outputs"], r["train_s"]]
+         for r in rows])
     (out / "residual_learners_summary.md").write_text(table)
     print(table)
 

@@ -91,14 +91,16 @@ def test_a_smooth_law_stays_pure():
 def test_every_prediction_path_adds_the_residual(kinked):
     x = torch.as_tensor(system(500, 3)[0])
     members = torch.as_tensor(kinked.predict(x))
-    positions = torch.arange(500) % len(kinked.elite_models)
+    even = torch.arange(500) % len(kinked.elite_models)
+    uneven = torch.where(torch.arange(500) < 400, 0, len(kinked.elite_models) - 1)  # groups padded; some empty
     kinked.propagation_method = "fixed_model"  # routes by the positions given (random_model draws its own)
-    for dtype, tol in ((torch.float64, 1e-9), (torch.float32, 1e-4)):  # the planner's calls are float32
-        with torch.no_grad():
-            mean, _ = kinked.forward(x.to(dtype), propagation_indices=positions)
-        elites = torch.as_tensor(kinked.elite_models)[positions]
-        expected = members[elites, torch.arange(500)]
-        torch.testing.assert_close(mean.double(), expected, rtol=tol, atol=tol)
+    for positions in (even, uneven):
+        for dtype, tol in ((torch.float64, 1e-9), (torch.float32, 1e-4)):  # the planner's calls are float32
+            with torch.no_grad():
+                mean, _ = kinked.forward(x.to(dtype), propagation_indices=positions)
+            elites = torch.as_tensor(kinked.elite_models)[positions]
+            expected = members[elites, torch.arange(500)]
+            torch.testing.assert_close(mean.double(), expected, rtol=tol, atol=tol)
     kinked.propagation_method = "random_model"
     every, _ = kinked.forward(x, use_propagation=False)
     torch.testing.assert_close(every, members)
@@ -148,11 +150,12 @@ MLP = "mbrl_symbolic.residuals.MLPLearner"
 
 
 @pytest.mark.parametrize("residual, message", [
-    ({"_target_": MLP, "hid_size": 0}, "residual.hid_size must be an integer"),
+    ({"_target_": MLP, "hid_sizes": [16, 0]}, r"residual.hid_sizes\[1\] must be an integer"),
+    ({"_target_": MLP, "hid_sizes": 16}, "residual.hid_sizes must be a non-empty list of widths"),
     ({"_target_": MLP, "min_gain": 1.5}, r"residual.min_gain must be a number in \[0, 1\]"),
     ({"_target_": MLP, "width": 3}, "residual: .*width"),
     ({"_target_": "mbrl_symbolic.regressors.SINDyRegressor"}, "must be a mbrl_symbolic.residuals.ResidualLearner"),
-    ({"hid_size": 3}, "needs a _target_"),
+    ({"hid_sizes": [3]}, "needs a _target_"),
 ])
 def test_bad_residual_settings_are_configuration_errors(residual, message):
     with pytest.raises(ConfigError, match=message):
@@ -172,5 +175,30 @@ def test_the_shipped_node_is_the_learners_own_defaults():
     from pathlib import Path
 
     node = yaml.safe_load((Path(__file__).parents[1] / "conf" / "symbolic_residual" / "mlp.yaml").read_text())
-    defaults = {k: p.default for k, p in inspect.signature(MLPLearner).parameters.items()}
+    defaults = {k: list(p.default) if isinstance(p.default, tuple) else p.default
+                for k, p in inspect.signature(MLPLearner).parameters.items()}
     assert node.pop("_target_") == MLP and node == defaults
+
+
+def test_the_held_out_rows_choose_the_narrowest_width_within_tolerance():
+    from mbrl_symbolic.residuals.mlp import WIDTH_TOLERANCE
+
+    x, y = system(400, 3)
+    # Members of 300 and 250 rows: rows left out for non-finite laws make them unequal.
+    inputs, targets = [x[:300], x[150:]], [y[:300, 1:] - 0.3 * x[:300, :1], y[150:, 1:] - 0.3 * x[150:, :1]]
+    rng = np.random.default_rng(0)
+    masks = [held_out_rows(a, rng) for a in inputs]
+    fits = {w: MLPLearner(hid_sizes=[w], max_steps=400).fit(inputs, targets, 5, validation=masks) for w in (2, 32)}
+
+    def held_out_loss(fitted):  # what the learner stops and chooses on: standardised squared error
+        f = fitted.function
+        with torch.no_grad():
+            return sum(float((((f.member(m, torch.as_tensor(a[h])) - torch.as_tensor(t[h])) / f.scale) ** 2).mean())
+                       for m, (a, t, h) in enumerate(zip(inputs, targets, masks)))
+
+    loss = {w: held_out_loss(f) for w, f in fits.items()}
+    both = MLPLearner(hid_sizes=[32, 2], max_steps=400).fit(inputs, targets, 5, validation=masks)
+    expected = 2 if loss[2] <= (1 + WIDTH_TOLERANCE) * min(loss.values()) else 32
+    assert both.form == {"hid_size": expected} and both.steps == fits[expected].steps
+    refit = MLPLearner(hid_sizes=[32, 2], max_steps=400).fit(inputs, targets, 5, like=both)
+    assert refit.form == both.form and refit.steps == both.steps and refit.function.weights[0].shape[-1] == expected

@@ -16,16 +16,18 @@ def test_model_error_writes_rows_per_model_size_seed_resumes_and_aggregates(tmp_
     table = sweep_rows(out)
     assert len(table) == 6
     assert list(table[0]) == ["model", "size", "seed", "mse", "mse_x", "mse_x_dot", "mse_theta", "mse_theta_dot",
-                              "train_s", "elites", "mse_laws", "residual_outputs"]
+                              "train_s", "spread_rank", "elites", "mse_laws", "residual_outputs"]
     assert all(list(r) == list(table[0]) for r in table)
     assert {(r["model"], r["size"]) for r in table} == {(m, s) for m in ("symbolic", "mlp", "sindy") for s in (10, 25)}
     for r in table:
         assert r["seed"] == 0
         assert all(math.isfinite(r[k]) and r[k] >= 0 for k in ("mse", "mse_x", "mse_theta_dot"))
         assert len(set(r["elites"])) == 5 and all(0 <= e < 7 for e in r["elites"])  # pets_cartpole's 5 of 7
+        assert -1 <= r["spread_rank"] <= 1
     assert len(list(out.glob("eval_set_*/replay_buffer.npz"))) == 1  # one evaluation set for every job
     assert (out / "model_error.png").stat().st_size > 0
     assert len((out / "model_error_summary.md").read_text().splitlines()) == 2 + 2  # header + 2 sizes
+    assert len((out / "model_error_spread_summary.md").read_text().splitlines()) == 2 + 2
     files = sorted((out / "rows").iterdir())
     for args in sweeps:
         again = run_script("model_error.py", args, tmp_path)  # everything done: nothing is refitted or added

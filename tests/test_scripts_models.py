@@ -100,7 +100,8 @@ def test_second_round_times_both_rounds_and_counts_the_laws_kept(tmp_path):
 def test_residual_learners_scores_the_laws_alone_and_each_learner_on_the_same_fit(tmp_path):
     out = tmp_path / "out"
     run_script("residual_learners.py", ["seed=0", "overrides=pets_cartpole", "measure.size=80", "measure.eval_size=200",
-                                        "++dynamics_model.regressor.max_length=5", f"measure.out={out}",
+                                        "++dynamics_model.regressor.max_length=5", "dynamics_model.residual.hid_sizes=[8]",
+                                        f"measure.out={out}",
                                         f"root_dir={tmp_path / 'exp'}", *TINY_SYMBOLIC], tmp_path)
     table = sweep_rows(out)
     assert [r["learner"] for r in table] == ["laws alone", "mlp", "trees"]

@@ -3,7 +3,7 @@
 # docstring): a small network per member on what its laws leave, kept per output where held-out
 # rows show it helps, fading beyond the member's data. `symbolic_residual=none`: laws alone.
 _target_: mbrl_symbolic.residuals.MLPLearner
-hid_size: 64
+hid_sizes: [16, 64]
 num_layers: 2
 max_steps: 5000
 penalty: 0.01

@@ -59,22 +59,25 @@ class ResidualLearner(abc.ABC):
 
     @abc.abstractmethod
     def fit(self, inputs: Sequence[np.ndarray], targets: Sequence[np.ndarray], seed: int,
-            validation: Optional[Sequence[np.ndarray]] = None, steps: Optional[int] = None) -> "Fitted":
+            validation: Optional[Sequence[np.ndarray]] = None, like: Optional["Fitted"] = None) -> "Fitted":
         """Fits member ``m`` on ``inputs[m]`` (N_m, D) and residual targets ``targets[m]`` (N_m, out).
 
         Args:
             seed: seeds the fit (the same seed and rows give the same function).
-            validation: per member, a boolean mask (N_m,) of rows held out of the fit to stop it on.
-            steps: train exactly this long, without held-out rows (the refit on all rows).
+            validation: per member, a boolean mask (N_m,) of rows held out of the fit, to stop it
+                and choose its form on.
+            like: a fit on held-out rows whose form and steps to repeat exactly, without held-out
+                rows (the refit on all rows).
         """
 
 
 class Fitted:
-    """A learner's result: the function and how long it trained (``steps``), which the refit on all
-    rows repeats."""
+    """A learner's result: the function, how long it trained (``steps``) and the form the held-out
+    rows chose (``form``, the learner's own, such as a network's width), which the refit on all rows
+    repeats."""
 
-    def __init__(self, function: ResidualFunction, steps: int):
-        self.function, self.steps = function, int(steps)
+    def __init__(self, function: ResidualFunction, steps: int, form: Optional[Mapping[str, Any]] = None):
+        self.function, self.steps, self.form = function, int(steps), dict(form or {})
 
 
 def float_lists(value: Any, shape: Sequence[int], name: str) -> np.ndarray:

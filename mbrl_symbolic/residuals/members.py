@@ -159,9 +159,10 @@ def fit_residuals(learner: ResidualLearner, inputs: Sequence[np.ndarray], target
         log.info("residual on %s in %d of %d members: held-out R2 of the law %.4g, with the residual %.4g (medians)",
                  names[o], keep[:, o].sum(), members, np.median(law_r2[keep[:, o], o]),
                  np.median(with_r2[keep[:, o], o]))
-    final = learner.fit(inputs, residual, seed, steps=max(first.steps, 1))
-    log.info("residuals: %d of %d member outputs carry one, trained in %.1f s (%d steps, then refitted on all rows)",
-             keep.sum(), keep.size, time.perf_counter() - start, first.steps)
+    final = learner.fit(inputs, residual, seed, like=first)
+    log.info("residuals: %d of %d member outputs carry one, trained in %.1f s (%s%d steps, then refitted on all rows)",
+             keep.sum(), keep.size, time.perf_counter() - start,
+             "".join(f"{k} {v}, " for k, v in first.form.items()), first.steps)
     support = DataSupport.of(inputs, device)
     return Residuals(final.function.to(device), torch.as_tensor(keep, device=device), support, law_r2, with_r2)
 

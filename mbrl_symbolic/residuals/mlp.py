@@ -1,11 +1,11 @@
 """Residuals as small multilayer perceptrons, one per member, trained side by side in torch."""
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mbrl_symbolic.checks import check_number
+from mbrl_symbolic.checks import ConfigError, check_number
 
 from .base import KEY, Fitted, ResidualFunction, ResidualLearner, float_lists, nested
 
@@ -15,6 +15,8 @@ from .base import KEY, Fitted, ResidualFunction, ResidualLearner, float_lists, n
 CHECK_EVERY = 100
 PATIENCE = 5
 MIN_SHARE = 0.2
+# A wider network is kept only where its held-out loss beats the narrower's by more than this share.
+WIDTH_TOLERANCE = 0.01
 
 
 class MemberMLPs(ResidualFunction):
@@ -92,8 +94,12 @@ class MLPLearner(ResidualLearner):
     stops improving and keeps its best weights; with ``steps`` it trains exactly that long.
 
     Args:
-        hid_size (int): units per hidden layer; the planner evaluates every row through it, so it
-            sets the residual's share of planning time.
+        hid_sizes (list of int): the candidate widths (units per hidden layer). With held-out rows
+            every width is trained and the narrowest whose held-out loss is within
+            :data:`WIDTH_TOLERANCE` of the lowest is kept: a narrow network generalises where the
+            law leaves noise-like error on few rows, a wide one where it leaves smooth structure,
+            and the planner evaluates every row through the kept one, so its width sets the
+            residual's share of planning time.
         num_layers (int): hidden layers.
         max_steps (int): the most optimizer steps; the held-out loss usually stops a fit earlier.
         penalty (float): weight of the residual's mean square in the loss; raise it to lean more on
@@ -104,25 +110,36 @@ class MLPLearner(ResidualLearner):
             (:class:`~mbrl_symbolic.residuals.ResidualLearner`).
     """
 
-    def __init__(self, hid_size: int = 64, num_layers: int = 2, max_steps: int = 5000, penalty: float = 0.01,
-                 batch_size: int = 256, lr: float = 3e-3, min_gain: float = 0.1, min_r2_gain: float = 1e-3):
+    def __init__(self, hid_sizes: Sequence[int] = (16, 64), num_layers: int = 2, max_steps: int = 5000,
+                 penalty: float = 0.01, batch_size: int = 256, lr: float = 3e-3, min_gain: float = 0.1,
+                 min_r2_gain: float = 1e-3):
         super().__init__(min_gain, min_r2_gain)
-        for key, value in (("hid_size", hid_size), ("num_layers", num_layers), ("max_steps", max_steps),
-                           ("batch_size", batch_size)):
+        if isinstance(hid_sizes, (str, bytes)) or not isinstance(hid_sizes, Sequence) or not len(hid_sizes):
+            raise ConfigError(f"{KEY}.hid_sizes must be a non-empty list of widths, e.g. [16, 64], got {hid_sizes!r}")
+        for key, value in (*((f"hid_sizes[{i}]", w) for i, w in enumerate(hid_sizes)), ("num_layers", num_layers),
+                           ("max_steps", max_steps), ("batch_size", batch_size)):
             check_number(f"{KEY}.{key}", value, low=1, integer=True)
         check_number(f"{KEY}.penalty", penalty, low=0)
         check_number(f"{KEY}.lr", lr, low=0, strict=True)
-        self.hid_size, self.num_layers, self.max_steps = int(hid_size), int(num_layers), int(max_steps)
+        self.hid_sizes = sorted({int(w) for w in hid_sizes})
+        self.num_layers, self.max_steps = int(num_layers), int(max_steps)
         self.penalty, self.batch_size, self.lr = float(penalty), int(batch_size), float(lr)
 
     def fit(self, inputs: Sequence[np.ndarray], targets: Sequence[np.ndarray], seed: int,
-            validation: Optional[Sequence[np.ndarray]] = None, steps: Optional[int] = None) -> Fitted:
+            validation: Optional[Sequence[np.ndarray]] = None, like: Optional[Fitted] = None) -> Fitted:
         # A round starts inside MBRL-lib's evaluation, under torch.no_grad.
         with torch.enable_grad():
-            return self._fit(inputs, targets, seed, validation, steps)
+            if like is not None:
+                return self._fit(inputs, targets, seed, None, int(like.form["hid_size"]), max(like.steps, 1))[0]
+            if validation is None:  # nothing to choose on: the widest, for every step
+                return self._fit(inputs, targets, seed, None, self.hid_sizes[-1], self.max_steps)[0]
+            fits = [self._fit(inputs, targets, seed, validation, w, self.max_steps) for w in self.hid_sizes]
+        lowest = min(loss for _, loss in fits)
+        return next(fitted for fitted, loss in fits if loss <= (1 + WIDTH_TOLERANCE) * lowest)
 
     def _fit(self, inputs: Sequence[np.ndarray], targets: Sequence[np.ndarray], seed: int,
-             validation: Optional[Sequence[np.ndarray]], steps: Optional[int]) -> Fitted:
+             validation: Optional[Sequence[np.ndarray]], hid_size: int, limit: int) -> Tuple[Fitted, float]:
+        """One width's fit, and its best held-out loss (inf without held-out rows)."""
         members, width, out = len(inputs), inputs[0].shape[1], targets[0].shape[1]
         gen = torch.Generator().manual_seed(int(seed))
         mean = torch.as_tensor(np.stack([a.mean(0) for a in inputs]))
@@ -137,18 +154,21 @@ class MLPLearner(ResidualLearner):
         for m, (a, t) in enumerate(zip(inputs, targets)):
             x[m, :len(a)] = ((torch.as_tensor(a) - mean[m]) / std[m]).float()
             y[m, :len(a)] = (torch.as_tensor(t) / scale).float()
-        held = [torch.as_tensor(v) if validation is not None else torch.zeros(len(a), dtype=torch.bool)
-                for a, v in zip(inputs, validation or [None] * members)]
-        train = [(~h).nonzero().squeeze(1) for h in held]
+        # Members may hold different numbers of rows: masks over the padded block, padding in neither.
+        held = torch.zeros(members, n, dtype=torch.bool)
+        train = []
+        for m, a in enumerate(inputs):
+            if validation is not None:
+                held[m, :len(a)] = torch.as_tensor(validation[m])
+            train.append((~held[m, :len(a)]).nonzero().squeeze(1))
         count = torch.tensor([len(t) for t in train], dtype=torch.float32).unsqueeze(1)
         train_rows = torch.stack([torch.cat([t, t.new_zeros(n - len(t))]) for t in train])  # (E, n), padded
-        sizes = [width] + [self.hid_size] * self.num_layers + [out]
+        sizes = [width] + [hid_size] * self.num_layers + [out]
         params = [((torch.rand(members, a, b, generator=gen) * 2 - 1) / a ** 0.5).requires_grad_()
                   for a, b in zip(sizes[:-1], sizes[1:])]
         params += [torch.zeros(members, 1, b, requires_grad=True) for b in sizes[1:]]
         layers = len(sizes) - 1
         optimizer = torch.optim.Adam(params, lr=self.lr)
-        limit = self.max_steps if steps is None else int(steps)
         best, best_step, best_state, stale, step = np.inf, 0, None, 0, 0
         every = torch.arange(members).unsqueeze(1)
         while step < limit:
@@ -175,7 +195,7 @@ class MLPLearner(ResidualLearner):
         final = [t.detach() for t in params] if best_state is None else best_state
         final = [t.double() for t in final]
         function = MemberMLPs(mean, std, final[:layers], [b.squeeze(1) for b in final[layers:]], scale)
-        return Fitted(function, step if best_state is None else best_step)
+        return Fitted(function, step if best_state is None else best_step, {"hid_size": hid_size}), best
 
 
 def _forward(h: torch.Tensor, weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor]) -> torch.Tensor:
