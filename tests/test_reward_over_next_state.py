@@ -88,7 +88,7 @@ def test_the_planner_scores_the_next_observation_each_member_predicts(tmp_path):
     train_round(model, make_buffer(150))
     ensemble = model.model
     x = torch.rand(40, 2, dtype=torch.float64) * 4 - 2
-    predicted = ensemble.predict(x, clip=False)
+    predicted = ensemble.predict(x, clip=False, residuals=False)  # the laws: a residual adds to the composed law
     for m, law in enumerate(ensemble.last_round.reward_laws):
         rows = np.concatenate([x.numpy(), x.numpy()[:, :1] + predicted[m, :, :1]], axis=1)
         np.testing.assert_allclose(predicted[m, :, 1], values(law, rows), rtol=1e-7, atol=1e-9)
@@ -99,7 +99,8 @@ def test_the_planner_scores_the_next_observation_each_member_predicts(tmp_path):
     assert "the reward of the next observation" in markdown
     fresh = _model()
     fresh.model.load(tmp_path)  # the file holds the composed reward: the same predictions
-    np.testing.assert_allclose(fresh.model.predict(x, clip=False), predicted, rtol=1e-12)
+    np.testing.assert_allclose(fresh.model.predict(x, clip=False, residuals=False), predicted, rtol=1e-12)
+    np.testing.assert_allclose(fresh.model.predict(x, clip=False), ensemble.predict(x, clip=False), rtol=1e-12)
 
 
 def test_the_reward_is_searched_over_the_inputs_without_raw_observations():
