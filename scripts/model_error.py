@@ -116,14 +116,14 @@ def measure(cfg: omegaconf.DictConfig) -> dict:
     per_dim = score[elites].mean(dim=(0, 1)).double().cpu().numpy()
     obs_size = eval_batch.obs.shape[1]
     target = _common.model_targets(model, eval_batch)[..., :obs_size]
+    x = _common.model_inputs(model, eval_batch.obs, eval_batch.act)
     with torch.no_grad():
-        means = model.model.forward(_common.model_inputs(model, eval_batch.obs, eval_batch.act), use_propagation=False)[0]
+        means = model.model.forward(x, use_propagation=False)[0]
     rank = spread_rank(means[elites][..., :obs_size].double().cpu().numpy(), target)
     # The symbolic model's laws without their residuals, on the same rows (NaN for other models).
     laws = {"mse_laws": math.nan, "residual_outputs": 0}
     if isinstance(model.model, SymbolicEnsemble):
-        x = _common.model_inputs(model, eval_batch.obs, eval_batch.act).double()
-        pred = model.model.predict(x, residuals=False)[elites][..., :obs_size]
+        pred = model.model.predict(x.double(), residuals=False)[elites][..., :obs_size]
         laws = {"mse_laws": float(((pred - target) ** 2).mean()), "residual_outputs": model.model.residual_outputs()}
     return {"model": m.label or _sweep.choice("dynamics_model"), "size": int(m.size), "seed": int(seed), "mse": float(per_dim.mean()),
             **{f"mse_{n}": float(v) for n, v in zip(obs_names(cfg, env), per_dim)}, "train_s": round(train_s, 2),

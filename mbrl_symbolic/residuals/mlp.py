@@ -91,7 +91,7 @@ class MLPLearner(ResidualLearner):
     The loss is the mean squared error on standardised residual targets plus ``penalty`` times the
     mean square of the prediction, which keeps the residual no larger than the data ask for (the
     laws stay the main explanation). With validation masks it trains until the held-out loss
-    stops improving and keeps its best weights; with ``steps`` it trains exactly that long.
+    stops improving and keeps its best weights; with ``like`` it repeats that fit's width and steps.
 
     Args:
         hid_sizes (list of int): the candidate widths (units per hidden layer). With held-out rows
