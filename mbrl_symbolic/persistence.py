@@ -176,7 +176,9 @@ def read_document(path: pathlib.Path) -> Any:
 
 def write_model(save_dir: pathlib.Path, document: Dict[str, Any], report: Dict[str, Any], markdown: str) -> None:
     """Writes the model file, ``equations.json`` and ``equations.md`` into ``save_dir``, each
-    atomically (processes saving into one folder at once leave each file whole)."""
+    atomically (processes saving into one folder at once leave each file whole); creates
+    ``save_dir`` if it is missing."""
+    save_dir.mkdir(parents=True, exist_ok=True)
     atomic_write(save_dir / MODEL_FNAME, json.dumps(document, allow_nan=False))
     atomic_write(save_dir / EQUATIONS_JSON, json.dumps(report, indent=2))
     atomic_write(save_dir / EQUATIONS_MD, markdown)

@@ -73,6 +73,19 @@ def test_the_residual_fades_beyond_the_data(kinked):
     np.testing.assert_allclose(kinked.predict(far), kinked.predict(far, residuals=False), rtol=0, atol=1e-12)
 
 
+def test_an_output_with_a_residual_stays_near_its_data_and_a_pure_law_may_extrapolate(kinked):
+    y = system(600, 0)[1]
+    low, high = y.min(axis=0), y.max(axis=0)
+    margin = np.array([kinked.guard.margin, MLPLearner().band_margin])  # obs_0's law is exact, obs_1's a stand-in
+    assert margin[0] > margin[1]
+    np.testing.assert_allclose(kinked.guard.output_low.numpy(), low - margin * (high - low), rtol=1e-9)
+    np.testing.assert_allclose(kinked.guard.output_high.numpy(), high + margin * (high - low), rtol=1e-9)
+    far = kinked.predict(np.array([[40.0, 40.0, 1.0], [-40.0, -40.0, 1.0]]))
+    assert (far[..., 1] >= low[1] - margin[1] * (high[1] - low[1]) - 1e-9).all()
+    assert (far[..., 1] <= high[1] + margin[1] * (high[1] - low[1]) + 1e-9).all()
+    np.testing.assert_allclose(far[..., 0], np.broadcast_to([21.0, -19.0], far.shape[:2]), rtol=1e-6)
+
+
 def test_the_report_says_what_the_law_leaves(kinked, tmp_path):
     kinked.save(tmp_path)
     entry = json.loads((tmp_path / "equations.json").read_text())["members"][0]["explained"]
@@ -153,6 +166,7 @@ MLP = "mbrl_symbolic.residuals.MLPLearner"
     ({"_target_": MLP, "hid_sizes": [16, 0]}, r"residual.hid_sizes\[1\] must be an integer"),
     ({"_target_": MLP, "hid_sizes": 16}, "residual.hid_sizes must be a non-empty list of widths"),
     ({"_target_": MLP, "min_gain": 1.5}, r"residual.min_gain must be a number in \[0, 1\]"),
+    ({"_target_": MLP, "band_margin": -1}, r"residual.band_margin must be a number"),
     ({"_target_": MLP, "width": 3}, "residual: .*width"),
     ({"_target_": "mbrl_symbolic.regressors.SINDyRegressor"}, "must be a mbrl_symbolic.residuals.ResidualLearner"),
     ({"hid_sizes": [3]}, "needs a _target_"),

@@ -291,6 +291,7 @@ def test_equations_are_next_state_equations_in_raw_variables(trained):
 
 
 def test_save_writes_model_and_equations_and_load_is_identical(trained, tmp_path):
+    tmp_path = tmp_path / "a" / "new" / "folder"  # save creates it
     trained.save(tmp_path)
     report = json.loads((tmp_path / "equations.json").read_text())
     assert report["elite_models"] == trained.model.elite_models

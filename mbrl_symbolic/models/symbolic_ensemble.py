@@ -172,7 +172,8 @@ class SymbolicEnsemble(Ensemble):
         if self._noise is not None:
             self._noise = LogVariance(result.logvars, self.device)
         self.fronts, self.errors, self.last_round = result.fronts, result.errors, result
-        self.guard.set_band(result.target_low, result.target_high, result.target_mean)
+        self.guard.set_band(result.target_low, result.target_high, result.target_mean,
+                            None if residuals is None else residuals.margins(self.guard.margin, self._learner.band_margin))
         self.fit_rounds += 1
         self.dropped_rows += result.dropped_rows
         self.time_bound_fits += result.time_bound_fits

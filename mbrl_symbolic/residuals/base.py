@@ -51,11 +51,18 @@ class ResidualLearner(abc.ABC):
         min_r2_gain (float): an output keeps its residual only where it also lowers the law's
             held-out error by at least this share of the output's held-out variance, so that an
             output its law explains stays a pure law.
+        band_margin (float): an output that carries a residual in any member is clipped to its
+            training targets' range widened by this many times its width on each side, instead of
+            the guard's 10 (:class:`~mbrl_symbolic.evaluation.OutputGuard`). Its law is a stand-in,
+            so beyond the data it is not trusted to extrapolate: on random MuJoCo rows a few inputs
+            past the data's box sent such laws to the wide band's edge, and those few rows made
+            most of the model's error. Pure laws keep the wide band.
     """
 
-    def __init__(self, min_gain: float = 0.1, min_r2_gain: float = 1e-3):
+    def __init__(self, min_gain: float = 0.1, min_r2_gain: float = 1e-3, band_margin: float = 1.0):
         self.min_gain = check_number(f"{KEY}.min_gain", min_gain, low=0, high=1)
         self.min_r2_gain = check_number(f"{KEY}.min_r2_gain", min_r2_gain, low=0)
+        self.band_margin = check_number(f"{KEY}.band_margin", band_margin, low=0)
 
     @abc.abstractmethod
     def fit(self, inputs: Sequence[np.ndarray], targets: Sequence[np.ndarray], seed: int,

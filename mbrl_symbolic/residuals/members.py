@@ -55,6 +55,11 @@ class Residuals:
                 out = out.index_copy(0, rows, self.member(m, x[rows]))
         return out
 
+    def margins(self, wide: float, narrow: float) -> np.ndarray:
+        """The guard's band margin per output (out,): ``narrow`` where any member carries a residual
+        (the law is a stand-in there, not trusted beyond the data), ``wide`` elsewhere."""
+        return np.where(self.keep.any(dim=0).cpu().numpy(), narrow, wide)
+
     def explained(self) -> Dict[str, Any]:
         """``keep``, ``law_r2`` and ``with_residual_r2`` as ``[m][o]`` lists, for the equations' report."""
         return {"keep": self.keep.cpu().tolist(), "law_r2": self.law_r2.tolist(),
@@ -160,9 +165,10 @@ def fit_residuals(learner: ResidualLearner, inputs: Sequence[np.ndarray], target
                  names[o], keep[:, o].sum(), members, np.median(law_r2[keep[:, o], o]),
                  np.median(with_r2[keep[:, o], o]))
     final = learner.fit(inputs, residual, seed, like=first)
-    log.info("residuals: %d of %d member outputs carry one, trained in %.1f s (%s%d steps, then refitted on all rows)",
+    log.info("residuals: %d of %d member outputs carry one, trained in %.1f s (%s%d steps, then refitted on all rows); "
+             "the %d outputs that carry one stay within their targets' range widened by %g times its width on each side",
              keep.sum(), keep.size, time.perf_counter() - start,
-             "".join(f"{k} {v}, " for k, v in first.form.items()), first.steps)
+             "".join(f"{k} {v}, " for k, v in first.form.items()), first.steps, keep.any(axis=0).sum(), learner.band_margin)
     support = DataSupport.of(inputs, device)
     return Residuals(final.function.to(device), torch.as_tensor(keep, device=device), support, law_r2, with_r2)
 

@@ -11,10 +11,10 @@ from .base import KEY, Fitted, ResidualFunction, ResidualLearner, float_lists, n
 
 # Held-out loss is checked this often (optimizer steps); the fit stops after PATIENCE checks
 # without a 0.1 % improvement and keeps the best check's weights, but not within the first
-# MIN_SHARE of max_steps: a network often sits on a plateau for its first few hundred steps.
+# MIN_STEPS: a network often sits on a plateau for its first few hundred steps.
 CHECK_EVERY = 100
 PATIENCE = 5
-MIN_SHARE = 0.2
+MIN_STEPS = 1000
 # A wider network is kept only where its held-out loss beats the narrower's by more than this share.
 WIDTH_TOLERANCE = 0.01
 
@@ -101,19 +101,22 @@ class MLPLearner(ResidualLearner):
             and the planner evaluates every row through the kept one, so its width sets the
             residual's share of planning time.
         num_layers (int): hidden layers.
-        max_steps (int): the most optimizer steps; the held-out loss usually stops a fit earlier.
+        max_steps (int): the most optimizer steps, a cap: the held-out loss stops a fit earlier
+            (HalfCheetah-v4's after 100-200 steps at 1,000 transitions, InvertedDoublePendulum-v4's
+            after about 10,000, which a cap of 5,000 cut short).
         penalty (float): weight of the residual's mean square in the loss; raise it to lean more on
             the laws.
         batch_size (int): rows per member and step.
         lr (float): Adam's learning rate.
-        min_gain, min_r2_gain (float): how an output's residual is judged
+        min_gain, min_r2_gain (float): how an output's residual is judged, and band_margin how far
+            an output that carries one may leave its data's range
             (:class:`~mbrl_symbolic.residuals.ResidualLearner`).
     """
 
-    def __init__(self, hid_sizes: Sequence[int] = (16, 64), num_layers: int = 2, max_steps: int = 5000,
+    def __init__(self, hid_sizes: Sequence[int] = (16, 64), num_layers: int = 2, max_steps: int = 20000,
                  penalty: float = 0.01, batch_size: int = 256, lr: float = 3e-3, min_gain: float = 0.1,
-                 min_r2_gain: float = 1e-3):
-        super().__init__(min_gain, min_r2_gain)
+                 min_r2_gain: float = 1e-3, band_margin: float = 1.0):
+        super().__init__(min_gain, min_r2_gain, band_margin)
         if isinstance(hid_sizes, (str, bytes)) or not isinstance(hid_sizes, Sequence) or not len(hid_sizes):
             raise ConfigError(f"{KEY}.hid_sizes must be a non-empty list of widths, e.g. [16, 64], got {hid_sizes!r}")
         for key, value in (*((f"hid_sizes[{i}]", w) for i, w in enumerate(hid_sizes)), ("num_layers", num_layers),
@@ -190,7 +193,7 @@ class MLPLearner(ResidualLearner):
                     best, best_step, best_state = error, step, [t.detach().clone() for t in params]
                 else:
                     stale += 1
-                    if stale >= PATIENCE and step >= MIN_SHARE * limit:
+                    if stale >= PATIENCE and step >= MIN_STEPS:
                         break
         final = [t.detach() for t in params] if best_state is None else best_state
         final = [t.double() for t in final]
