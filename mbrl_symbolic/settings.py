@@ -182,8 +182,8 @@ class NoiseConfig:
     """A probabilistic ensemble, as PETS' Gaussian members (dynamics_model=symbolic_gaussian)."""
 
     model: Optional[NoiseModel] = _doc(
-        "Each output also gets a log-variance fitted on the residuals of its mean on the member's out-of-bag "
-        "rows: constant, heteroscedastic (a searched function of the inputs, kept within the range of its values "
+        "Each output also gets a log-variance fitted on what its mean (the law and its residual) leaves on the "
+        "member's out-of-bag rows: constant, heteroscedastic (a searched function of the inputs, kept within the range of its values "
         "on those rows) or auto (heteroscedastic where it predicts held-out residuals better). The planner then "
         "samples from it, and scores and elites use the Gaussian NLL. Set it for noisy systems; null: a "
         "deterministic ensemble.")

@@ -3,7 +3,9 @@ ensemble, and stock PETS from a few random transitions.
 
 Process noise of `measure.sigma` times each state dimension's one-step change (its standard
 deviation over clean random-policy transitions, seed 999, the same in every job) is added to the
-state after every step (`overrides.process_noise`). Part `nll` (`measure.part=nll`): for each noise
+state after every step (`overrides.process_noise`); `measure.sigma=0` leaves the env as it is, for
+an env whose observation is not its state (MuJoCo's), where the noise models then state the
+model's own error. Part `nll` (`measure.part=nll`): for each noise
 level, training size and seed, one PETS training round of the model (`dynamics_model=
 symbolic_gaussian` and `gaussian_mlp_ensemble`) on random-policy transitions, scored on held-out
 noisy transitions by the moment-matched Gaussian of the elites (mean of the means; mean of the
@@ -76,7 +78,8 @@ def measure_nll(cfg: omegaconf.DictConfig, model_name: str, sigma: float) -> dic
     nll = 0.5 * (np.log(2 * np.pi) + torch.log(var) + (target - mean) ** 2 / var)
     inside = ((target - mean).abs() <= var.sqrt()).double()
     return {"part": "nll", "model": model_name, "sigma": sigma, "size": int(m.size), "seed": seed,
-            "nll": float(nll.mean()), "coverage_68": float(inside.mean()), "train_s": round(train_s, 1)}
+            "nll": float(nll.mean()), "coverage_68": float(inside.mean()), "train_s": round(train_s, 1),
+            "nll_per_output": nll.mean(0).tolist(), "coverage_68_per_output": inside.mean(0).tolist()}
 
 
 def measure_pets(cfg: omegaconf.DictConfig, model_name: str, sigma: float) -> dict:
@@ -100,7 +103,10 @@ def measure(cfg: omegaconf.DictConfig) -> dict:
     part, sigma = cfg.measure.part, float(cfg.measure.sigma)
     if part not in PARTS:
         raise SystemExit(f"measure.part={part!r}: use one of {', '.join(PARTS)}")
-    cfg = _common.with_overrides(cfg, {"overrides.process_noise": process_noise(cfg, sigma)})
+    if sigma < 0:
+        raise SystemExit(f"measure.sigma={sigma}: use 0 (the env as it is) or a positive noise level")
+    if sigma > 0:  # 0: the env as it is, so any env (MuJoCo's included) and the noise models state the model's error
+        cfg = _common.with_overrides(cfg, {"overrides.process_noise": process_noise(cfg, sigma)})
     model_name = _sweep.choice("dynamics_model")
     return (measure_nll if part == "nll" else measure_pets)(cfg, model_name, sigma)
 

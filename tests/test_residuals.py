@@ -176,11 +176,32 @@ def test_bad_residual_settings_are_configuration_errors(residual, message):
         make(residual=residual)
 
 
-def test_gaussian_members_are_laws_alone_and_say_so(caplog):
-    model = make(noise={"model": "constant"})
-    assert "dynamics_model.residual is not used with dynamics_model.noise.model=constant" in caplog.text
-    model.fit(*system(200, 0))
-    assert model.residual_outputs() == 0
+def test_gaussian_members_carry_residuals_and_their_noise_is_what_both_leave(tmp_path):
+    torch.manual_seed(0)
+    gaussian = make(noise={"model": "constant"}).fit(*system(600, 0))
+    laws_alone = make(residual=None, noise={"model": "constant"}).fit(*system(600, 0))
+    keep = gaussian._residuals.keep.numpy()
+    assert keep[:, 1].any() and not keep[:, 0].any()
+    x = torch.as_tensor(system(300, 4)[0])
+    with torch.no_grad():
+        (_, with_residual), (_, law_only) = gaussian.forward(x, use_propagation=False), \
+            laws_alone.forward(x, use_propagation=False)
+    # The same searches (seeded alike): output 0's pure law has the same noise in both; output 1's
+    # noise, fitted after its residual, is what the law and the residual leave, far below the law's.
+    torch.testing.assert_close(with_residual[..., 0], law_only[..., 0])
+    assert (with_residual[keep[:, 1], :, 1].exp() < 0.8 * law_only[keep[:, 1], :, 1].exp()).all()
+    for method in ("random_model", "expectation"):  # PETS' propagation: the residual's mean, the noise's variance
+        gaussian.propagation_method = method
+        with torch.no_grad():
+            mean, logvar = gaussian.forward(x.float())
+        assert mean.shape == logvar.shape == (300, 2) and torch.isfinite(mean).all() and torch.isfinite(logvar).all()
+    gaussian.propagation_method = "random_model"
+    gaussian.save(tmp_path)
+    loaded = make(residual=None, noise={"model": "constant"})
+    loaded.load(tmp_path)
+    with torch.no_grad():
+        for a, b in zip(loaded.forward(x, use_propagation=False), gaussian.forward(x, use_propagation=False)):
+            torch.testing.assert_close(a, b, rtol=0, atol=0)
 
 
 def test_the_shipped_node_is_the_learners_own_defaults():

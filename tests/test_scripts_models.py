@@ -25,6 +25,16 @@ def test_noise_scores_calibration_and_runs_pets(tmp_path):
     assert (out / "noise_pets_summary.md").read_text().count("| symbolic") == 2
 
 
+def test_noise_at_sigma_zero_scores_an_env_whose_observation_is_not_its_state(tmp_path):
+    # InvertedPendulum-v4 takes no process noise; at sigma 0 the noise models state the model's own error.
+    out = tmp_path / "out"
+    run_script("noise.py", ["-m", "measure.part=nll", "measure.sigma=0", "seed=0", "overrides=pets_inv_pendulum",
+                            "measure.size=40", "measure.n_test=200", f"measure.out={out}",
+                            f"root_dir={tmp_path / 'exp'}", *TINY], tmp_path)
+    (row,) = sweep_rows(out)
+    assert row["sigma"] == 0 and np.isfinite(row["nll"]) and 0 <= row["coverage_68"] <= 1
+
+
 def test_new_initial_conditions_scores_both_starts_of_each_system_and_selection(tmp_path):
     out = tmp_path / "out"
     run_script("new_initial_conditions.py", ["-m", "seed=0", "measure.system=spring,pendulum", "measure.steps=40",

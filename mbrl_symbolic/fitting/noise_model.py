@@ -1,5 +1,5 @@
-"""Noise models: each output's predictive variance, fitted on the residuals of its mean on rows the
-member did not train on (its out-of-bag rows).
+"""Noise models: each output's predictive variance, fitted on the residuals of its mean (the law and
+any learned residual) on rows the member did not train on (its out-of-bag rows).
 
 A noise model is an expression for the log-variance: a constant (homoscedastic), or a searched
 function of the inputs (heteroscedastic, bounded to the range of its values on its rows), fitted to

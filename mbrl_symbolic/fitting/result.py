@@ -1,7 +1,7 @@
 """What a training round produced (:class:`RoundResult`), and the round's summary in the log."""
 import logging
 from dataclasses import dataclass
-from typing import Callable, List, Optional, Sequence
+from typing import Callable, List, Optional, Protocol, Sequence
 
 import numpy as np
 
@@ -16,6 +16,13 @@ from .rows import Rows
 from .settings import FitSettings
 
 log = logging.getLogger("mbrl_symbolic.fitting.round")
+
+
+class Correction(Protocol):
+    """What a model adds to its laws (its learned residuals, :mod:`mbrl_symbolic.residuals`)."""
+
+    def values(self, m: int, x: np.ndarray) -> np.ndarray:
+        """Member ``m``'s addition on raw inputs ``x`` (N, D): (N, out)."""
 
 
 @dataclass
@@ -45,7 +52,8 @@ class RoundResult:
         rows: finite training rows per member.
         dropped_rows: rows with NaN or inf, all members together.
         time_bound_fits: fits that the round's time limit stopped.
-        wall_s: the round's wall-clock seconds.
+        wall_s: the round's wall-clock seconds, less the correction's.
+        correction: what the round's ``correct`` fitted on the final laws (None without one).
     """
 
     members: List[List[Expression]]
@@ -64,6 +72,7 @@ class RoundResult:
     time_bound_fits: int
     wall_s: float
     reward_laws: List[Expression]
+    correction: Optional[Correction] = None
 
 
 def log_round(fits: List[List[OutputFit]], rows: Sequence[Rows], finite: Sequence[Rows],

@@ -6,7 +6,8 @@ shell of the data (:func:`~mbrl_symbolic.fitting.rows.shell_split`), which no me
 or the member's out-of-bag rows; then, with ``pool``, each member chooses among all members'
 candidates (:mod:`.pooling`). Where ``budget.max_searches`` binds, a few searches per output on all
 members' rows replace the members' own, and every member chooses among their candidates the same
-way. A probabilistic model's noise models are fitted last, on the residuals of the final laws. The
+way. A model's correction of the final laws (its learned residuals) is fitted next, then a
+probabilistic model's noise models, on what the final laws and their correction leave. The
 fits run on a backend (:mod:`mbrl_symbolic.backends`) and are seeded from ``(seed, member, output,
 round_index)``; rows with NaN or inf are dropped and counted; a wall-time safety net bounds the
 whole round and says loudly when it fires.
@@ -17,7 +18,7 @@ import math
 import time
 import warnings
 from dataclasses import replace
-from typing import List, Optional, Sequence, Tuple
+from typing import Callable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -28,12 +29,13 @@ from .candidates import mse
 from .jobs import Specs, fit_seed, run_jobs
 from .output import OutputFit, fit_noise_model, fit_output, refit_law, reuse, with_refit
 from .pooling import pool_output
-from .result import RoundResult, log_round
+from .result import Correction, RoundResult, log_round
 from .rows import (Rows, compose_reward, finite_rows, next_state_rows, out_of_bag, shell_split, union_rows,
                    without_shell)
 from .settings import FitSettings
 
 Previous = Tuple[List[List[Expression]], List[List[float]]]
+Correct = Callable[[List[List[Expression]]], Optional[Correction]]
 
 log = logging.getLogger(__name__)
 
@@ -226,14 +228,20 @@ class _Round:
         return laws
 
     # ------------------------------------------------------------------ step 5: noise models
-    def noise_specs(self) -> Specs:
-        """On the final expressions' residuals, so every law's noise is its own (after pooling and
-        refits), on rows that fitted none of its constants."""
-        inside = [(x[:, :self.width], y) for x, y in self.inside]
+    def noise_specs(self, correction: Optional[Correction]) -> Specs:
+        """On the final expressions' residuals, less the ``correction`` where there is one, so every
+        member's noise is what its own model leaves (after pooling, refits and the correction), on
+        rows that fitted none of its constants (the correction's: it learns on the member's rows)."""
+        def left(m: int, rows: Rows) -> Rows:
+            x = rows[0][:, :self.width]
+            return x, rows[1] if correction is None else rows[1] - correction.values(m, x)
+
+        inside = [left(m, rows) for m, rows in enumerate(self.inside)]
+        own = [left(m, rows) for m, rows in enumerate(self.finite)]
 
         def spec(m: int, o: int):
             return lambda t: (self.fits[m][o].expression, (inside[m][0], inside[m][1][:, o]),
-                              (self.finite[m][0], self.finite[m][1][:, o]), self.settings,
+                              (own[m][0], own[m][1][:, o]), self.settings,
                               fit_seed(self.seed, m, o, self.round_index), t)
 
         return [(f"member {m} {self.names[o]} noise", spec(m, o))
@@ -243,7 +251,7 @@ class _Round:
 def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_index: int,
               time_limit: Optional[float] = None, previous: Optional[Previous] = None,
               backend: Optional[Backend] = None, names: Optional[Sequence[str]] = None,
-              progress: Optional[bool] = None) -> RoundResult:
+              progress: Optional[bool] = None, correct: Optional[Correct] = None) -> RoundResult:
     """Fits every output of every member: one search per member on its own rows, or (where
     ``budget.max_searches`` binds) a few per output on all members' rows that every member chooses
     among and refits on its own.
@@ -264,6 +272,9 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         backend: where the fits run (:mod:`mbrl_symbolic.backends`); serial by default.
         names: output names for the log and the progress bar.
         progress: a progress bar on the console; None shows it on an interactive terminal only.
+        correct: fits what the final laws leave (a model's learned residuals): called with the
+            final ``[member][output]`` expressions, it returns what is added to them, or None. The
+            noise models are fitted on what both leave; the result carries it as ``correction``.
 
     Raises:
         ValueError: when a member has no finite row.
@@ -279,9 +290,12 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                      progress))
     r.pool()
     reward_laws = r.compose()
+    correcting = time.perf_counter()
+    correction = None if correct is None else correct([[f.expression for f in row] for row in r.fits])
+    correcting = time.perf_counter() - correcting  # logged by the correction itself, not as the searches'
     if settings.noise_model is not None:
         left = None if deadline is None else deadline - time.perf_counter()
-        logvars = run_jobs(r.noise_specs(), fit_noise_model, backend, left, deadline,
+        logvars = run_jobs(r.noise_specs(correction), fit_noise_model, backend, left, deadline,
                            f"noise models {round_index + 1}", progress)
         for i, logvar in enumerate(logvars):
             r.fits[i // outputs][i % outputs].logvar = logvar
@@ -292,5 +306,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
                    "machine's speed, not on the seed and the data alone; raise the limit or lower the search budget")
         warnings.warn(message, RuntimeWarning, stacklevel=2)
         log.warning("%s", message)
-    return log_round(r.fits, r.rows, r.finite, r.cut, r.names, settings, r.out_of_bag, r.inside, r.shell,
-                     reward_laws, r.dropped, time_bound, time.perf_counter() - start, round_index)
+    result = log_round(r.fits, r.rows, r.finite, r.cut, r.names, settings, r.out_of_bag, r.inside, r.shell,
+                       reward_laws, r.dropped, time_bound, time.perf_counter() - start - correcting, round_index)
+    result.correction = correction
+    return result

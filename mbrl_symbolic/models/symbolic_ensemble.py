@@ -65,7 +65,8 @@ class SymbolicEnsemble(Ensemble):
         seed (int): fit (member, output) of round r is seeded from (seed, member, output, r).
         residual (dict or DictConfig, optional): a residual learner node
             (:mod:`mbrl_symbolic.residuals`; defaults to :class:`~mbrl_symbolic.residuals.MLPLearner`),
-            None for laws alone. Gaussian members (``noise.model`` set) are laws alone.
+            None for laws alone. Gaussian members' noise models (``noise.model`` set) are fitted
+            on what the law and its residual leave.
         variables, budget, selection, reuse, backend, priors, noise: the groups of
             :mod:`mbrl_symbolic.settings`, each a dataclass, a mapping or None (defaults).
     """
@@ -95,11 +96,6 @@ class SymbolicEnsemble(Ensemble):
         self.constants = nn.Parameter(torch.zeros(0, dtype=torch.float64, device=self.device))
         self.guard = OutputGuard(out_size)
         self._learner = build_learner(residual)
-        if self._learner is not None and g.noise.model is not None:
-            log.warning("dynamics_model.residual is not used with dynamics_model.noise.model=%s: the noise models are "
-                        "fitted on the laws' residuals, so the means are the laws alone; set dynamics_model.residual="
-                        "null to silence this", g.noise.model.value)
-            self._learner = None
         self._residuals: Optional[Residuals] = None
         self.to(self.device)
         self.elite_models: List[int] = list(range(ensemble_size))
@@ -164,10 +160,15 @@ class SymbolicEnsemble(Ensemble):
             previous = ([row[:-1] + [laws[m]] if laws else row for m, row in enumerate(self.expressions())],
                         self.errors)
         names = [str(e.lhs) for e in self.variables.equations(self.expressions()[0])]
+
+        def residuals_of(members: List[List[Expression]]) -> Optional[Residuals]:
+            return fit_member_residuals(self._learner, self.evaluator_cls(members), data, (self.seed, self.fit_rounds),
+                                        self.device, names)
+
         result = fit_round(data, self.settings, seed=self.seed, round_index=self.fit_rounds,
-                           time_limit=self.fit_time_limit, previous=previous, backend=self._backend, names=names)
-        residuals = None if self._learner is None else fit_member_residuals(
-            self._learner, self.evaluator_cls(result.members), data, (self.seed, self.fit_rounds), self.device, names)
+                           time_limit=self.fit_time_limit, previous=previous, backend=self._backend, names=names,
+                           correct=None if self._learner is None else residuals_of)
+        residuals = result.correction
         self._set_expressions(result.members, residuals)
         if self._noise is not None:
             self._noise = LogVariance(result.logvars, self.device)

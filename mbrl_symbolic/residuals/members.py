@@ -44,6 +44,11 @@ class Residuals:
         """Member ``m``'s residual on rows ``x`` (B, D): (B, out), in ``x``'s dtype."""
         return self.function.member(m, x) * self.support.weight(m, x) * self.keep[m].to(x.dtype)
 
+    def values(self, m: int, x: np.ndarray) -> np.ndarray:
+        """:meth:`member` on NumPy rows (N, D): (N, out) float64, for the noise models' fit."""
+        with torch.no_grad():
+            return self.member(m, torch.as_tensor(x, dtype=torch.float64, device=self.keep.device)).cpu().numpy()
+
     def routed(self, members: Sequence[int], x: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
         """Row ``i`` through member ``members[positions[i]]``: (B, out)."""
         out = x.new_zeros(x.shape[0], self.keep.shape[1])
