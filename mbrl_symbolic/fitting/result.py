@@ -1,5 +1,6 @@
 """What a training round produced (:class:`RoundResult`), and the round's summary in the log."""
 import logging
+import warnings
 from dataclasses import dataclass
 from typing import Callable, List, Optional, Protocol, Sequence
 
@@ -73,6 +74,16 @@ class RoundResult:
     wall_s: float
     reward_laws: List[Expression]
     correction: Optional[Correction] = None
+
+
+def warn_time_bound(time_bound: int, searches: int, time_limit: Optional[float], round_index: int) -> None:
+    """Warns (``RuntimeWarning`` and the log) when the round's safety net stopped ``time_bound`` searches."""
+    if time_bound:
+        message = (f"{time_bound} of {searches} searches of symbolic fit {round_index + 1} stopped at the "
+                   f"{time_limit:g} s safety net of dynamics_model.budget.fit_time_limit: their laws depend on this "
+                   "machine's speed, not on the seed and the data alone; raise the limit or lower the search budget")
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
+        log.warning("%s", message)
 
 
 def log_round(fits: List[List[OutputFit]], rows: Sequence[Rows], finite: Sequence[Rows],

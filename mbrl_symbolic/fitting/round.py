@@ -16,7 +16,6 @@ import functools
 import logging
 import math
 import time
-import warnings
 from dataclasses import replace
 from typing import Callable, List, Optional, Sequence, Tuple
 
@@ -29,7 +28,7 @@ from .candidates import mse
 from .jobs import Specs, fit_seed, run_jobs
 from .output import OutputFit, fit_noise_model, fit_output, refit_law, reuse, with_refit
 from .pooling import pool_output
-from .result import Correction, RoundResult, log_round
+from .result import Correction, RoundResult, log_round, warn_time_bound
 from .rows import (Rows, compose_reward, finite_rows, next_state_rows, out_of_bag, shell_split, union_rows,
                    without_shell)
 from .settings import FitSettings
@@ -56,22 +55,13 @@ class _Round:
             raise ValueError(f"reward_over_next_state needs the observation outputs first and the reward last, with "
                              f"a delta flag per observation output and the observation among the {self.width} "
                              f"inputs; got {self.outputs} outputs and {len(settings.delta)} flags")
-        self.settings = settings if self.reward is None else self._wider_priors(settings)
+        self.settings = settings if self.reward is None else settings.reward_over(self.reward, self.width + self.reward)
         self.rows = self.finite if self.reward is None else [
             (next_state_rows(x, y, settings.delta), y) for x, y in self.finite]
         self.known = [o < len(settings.known) and settings.known[o] is not None for o in range(self.outputs)]
         self.fits: List[List[Optional[OutputFit]]] = [[None] * self.outputs for _ in range(self.members)]
         self.searched: List[List[OutputFit]] = [[] for _ in range(self.outputs)]
         self.results: List[OutputFit] = []
-
-    def _wider_priors(self, settings: FitSettings) -> FitSettings:
-        """The user's reward equations, over the inputs, read over the wider rows."""
-        def wider(e: Optional[Expression]) -> Optional[Expression]:
-            return None if e is None else Expression(e.nodes, self.width + self.reward)
-
-        o = self.reward
-        return replace(settings, known=tuple(wider(e) if i == o else e for i, e in enumerate(settings.known)),
-                       seeds=tuple(tuple(map(wider, s)) if i == o else s for i, s in enumerate(settings.seeds)))
 
     def cut(self, x: np.ndarray, o: int) -> np.ndarray:
         """Output ``o``'s input columns of rows ``x``."""
@@ -93,12 +83,13 @@ class _Round:
         elif s.shell:
             log.info("too few distinct rows for a shell of %g of them: the search holds out out-of-bag rows",
                      s.shell_fraction)
-        self.shared = s.shared_searches(self.members, self.outputs) if self.shell is not None else None
+        shared = s.shared_searches(self.members, self.outputs)
+        self.shared = shared if self.shell is not None else None
         if self.shared is not None:
             self.shared_rows = union_rows(self.search_rows)
-        if s.shared_searches(self.members, self.outputs) is not None and self.shell is None:
+        elif shared is not None:
             log.info("no held-out shell: each member searches its own rows instead of %d shared searches per output",
-                     s.shared_searches(self.members, self.outputs))
+                     shared)
 
     # ------------------------------------------------------------------ step 2: searches
     def _before(self, m: int, o: int) -> Optional[Tuple[Expression, float]]:
@@ -300,12 +291,7 @@ def fit_round(data: Sequence[Rows], settings: FitSettings, *, seed: int, round_i
         for i, logvar in enumerate(logvars):
             r.fits[i // outputs][i % outputs].logvar = logvar
     time_bound = sum(f.time_bound for f in r.results)
-    if time_bound:
-        message = (f"{time_bound} of {len(r.results)} searches of symbolic fit {round_index + 1} stopped at the "
-                   f"{time_limit:g} s safety net of dynamics_model.budget.fit_time_limit: their laws depend on this "
-                   "machine's speed, not on the seed and the data alone; raise the limit or lower the search budget")
-        warnings.warn(message, RuntimeWarning, stacklevel=2)
-        log.warning("%s", message)
+    warn_time_bound(time_bound, len(r.results), time_limit, round_index)
     result = log_round(r.fits, r.rows, r.finite, r.cut, r.names, settings, r.out_of_bag, r.inside, r.shell,
                        reward_laws, r.dropped, time_bound, time.perf_counter() - start - correcting, round_index)
     result.correction = correction

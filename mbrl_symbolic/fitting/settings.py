@@ -1,7 +1,7 @@
 """How a round fits its outputs: the user's groups of :mod:`mbrl_symbolic.settings` themselves (each
 knob defined once, there), what the model knows about its data, and the fit's own choices."""
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import List, Optional, Tuple
 
 import omegaconf
@@ -80,6 +80,15 @@ class FitSettings:
     @property
     def noise_model(self) -> Optional[str]:
         return None if self.noise.model is None else schema.NoiseModel(self.noise.model).value
+
+    def reward_over(self, reward: int, n_inputs: int) -> "FitSettings":
+        """These settings with the user's equations of output ``reward`` (over the inputs) read
+        over ``n_inputs`` columns: the inputs and the next observation."""
+        def wider(e: Optional[Expression]) -> Optional[Expression]:
+            return None if e is None else Expression(e.nodes, n_inputs)
+
+        return replace(self, known=tuple(wider(e) if i == reward else e for i, e in enumerate(self.known)),
+                       seeds=tuple(tuple(map(wider, s)) if i == reward else s for i, s in enumerate(self.seeds)))
 
     def operator_sets(self) -> Tuple[Optional[str], ...]:
         """The ``allowed_symbols`` the searches of an output take in turn: the regressor's own
