@@ -90,13 +90,7 @@ def from_sympy(expr: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> Expression:
                 raise ExpressionError(f"unknown symbol {e}")
             nodes.append(("var", index[e]))
         elif e.is_number:
-            try:
-                value = float(e)
-            except TypeError as error:  # e.g. a complex constant
-                raise ExpressionError(f"{e} is not a real number") from error
-            if not math.isfinite(value):
-                raise ExpressionError(f"{e} is not a finite number")
-            nodes.append(("const", value))
+            nodes.append(("const", _real_constant(e)))
         elif isinstance(e, sympy.Add):
             chain("add", [lambda a=a: emit(a) for a in e.args])
         elif isinstance(e, sympy.Mul):
@@ -158,6 +152,17 @@ def from_sympy(expr: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> Expression:
 
     emit(expr)
     return Expression(tuple(nodes), len(symbols))
+
+
+def _real_constant(e: sympy.Expr) -> float:
+    """A sympy number as a finite float; :class:`ExpressionError` for a complex or infinite one."""
+    try:
+        value = float(e)
+    except TypeError as error:  # e.g. a complex constant
+        raise ExpressionError(f"{e} is not a real number") from error
+    if not math.isfinite(value):
+        raise ExpressionError(f"{e} is not a finite number")
+    return value
 
 
 def _exact_powers(expr: sympy.Expr) -> sympy.Expr:
