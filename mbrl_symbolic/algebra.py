@@ -66,9 +66,8 @@ def to_sympy(expr: Expression, symbols: Sequence[sympy.Symbol], real: bool = Fal
 
 
 _FROM_SYMPY_UNARY = {sympy.sin: "sin", sympy.cos: "cos", sympy.tan: "tan", sympy.asin: "asin", sympy.acos: "acos",
-                     sympy.atan: "atan", sympy.sinh: "sinh", sympy.cosh: "cosh", sympy.tanh: "tanh",
-                     sympy.exp: "exp", sympy.log: "log", sympy.Abs: "abs", sympy.ceiling: "ceil",
-                     sympy.floor: "floor", log1p: "log1p"}
+                     sympy.atan: "atan", sympy.sinh: "sinh", sympy.cosh: "cosh", sympy.tanh: "tanh", sympy.exp: "exp",
+                     sympy.log: "log", sympy.Abs: "abs", sympy.ceiling: "ceil", sympy.floor: "floor", log1p: "log1p"}
 
 
 def from_sympy(expr: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> Expression:
@@ -77,7 +76,6 @@ def from_sympy(expr: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> Expression:
     for what has no node form (an unknown function or symbol, a complex or infinite number)."""
     index = {s: j for j, s in enumerate(symbols)}
     nodes: List[Node] = []
-    expr = _exact_powers(expr)
 
     def chain(op: str, parts: List[Callable[[], None]]) -> None:
         nodes.extend([(op,)] * (len(parts) - 1))
@@ -150,7 +148,7 @@ def from_sympy(expr: sympy.Expr, symbols: Sequence[sympy.Symbol]) -> Expression:
         for node in form:
             emit(base) if node == BASE else nodes.append(node)
 
-    emit(expr)
+    emit(_exact_powers(expr))
     return Expression(tuple(nodes), len(symbols))
 
 
