@@ -253,7 +253,7 @@ def test_the_round_names_the_outputs_whose_laws_leave_a_rail_undescribed(caplog)
         fit_round(data, FitSettings(regressor=SINDY_LINEAR), seed=0, round_index=0,
                   names=["x", "v"])
     assert "laws that leave rows they do not describe (a kink they lack, e.g. a joint limit or a contact; " \
-           "selection.alternative_symbols=fmin,fmax searches for one): x in 3 of 3 members (" in caplog.text
+           "selection.alternative_symbols=div,exp,log,fmin,fmax searches for one): x in 3 of 3 members (" in caplog.text
     assert "; v in" not in caplog.text
 
 
@@ -269,7 +269,7 @@ def test_where_the_hinges_are_searched_the_log_does_not_suggest_them(caplog):
         fit_round(data, FitSettings(regressor=hinges), seed=0, round_index=0, names=["x"])
     assert "(a kink they lack, e.g. a joint limit or a contact; fmin,fmax are searched and found none that holds): " \
            "x in " in caplog.text
-    assert "selection.alternative_symbols=fmin,fmax searches for one" not in caplog.text
+    assert "searches for one" not in caplog.text
 
 
 def test_a_candidate_that_is_not_finite_on_the_rows_it_was_chosen_from_is_passed_over():

@@ -95,7 +95,9 @@ def log_round(fits: List[List[OutputFit]], rows: Sequence[Rows], finite: Sequenc
     members, outputs = len(fits), len(names)
     own = set(symbol_list(settings.regressor.get("allowed_symbols")))
     searched = own.union(*(symbol_list(s) for s in settings.operator_sets() if s))
-    _log_undescribed(fits, rows, cut, names, hinges_searched=bool({"fmin", "fmax"} & searched))
+    hinges = None if {"fmin", "fmax"} & searched else ",".join(
+        symbol_list(settings.selection.alternative_symbols) + ["fmin", "fmax"])
+    _log_undescribed(fits, rows, cut, names, hinges)
     all_y = np.concatenate([y for _, y in finite])
     if dropped:
         log.warning("dropped %d training rows with NaN or inf (all members together)", dropped)
@@ -135,12 +137,13 @@ def log_round(fits: List[List[OutputFit]], rows: Sequence[Rows], finite: Sequenc
 
 
 def _log_undescribed(fits: List[List[OutputFit]], rows_data: Sequence[Rows],
-                     cut: Callable[[np.ndarray, int], np.ndarray], names: Sequence[str], hinges_searched: bool) -> None:
+                     cut: Callable[[np.ndarray, int], np.ndarray], names: Sequence[str], hinges: Optional[str]) -> None:
     """Names the outputs whose laws leave rows they do not describe
     (:func:`~mbrl_symbolic.fitting.output.undescribed_fraction`): a kink that no law has, such as a
     joint limit or a contact, which ``selection.alternative_symbols`` lets the searches write down
     when the rows are among the ones they see (docs/notes/results_log.md sections 25 and 26). Where the
-    hinges are already searched (``hinges_searched``) the line says so instead of suggesting them."""
+    hinges are already searched (``hinges`` None) the line says so; otherwise it suggests ``hinges``, the
+    current alternative symbols with the hinges added, so that following it keeps the other operators."""
     found = []
     for o, name in enumerate(names):
         fractions = [undescribed_fraction(row[o].expression, cut(x, o), y[:, o])
@@ -149,7 +152,7 @@ def _log_undescribed(fits: List[List[OutputFit]], rows_data: Sequence[Rows],
             found.append(f"{name} in {sum(f > 0 for f in fractions)} of {len(fits)} members "
                          f"({100 * max(fractions):.1f} % of rows)")
     if found:
-        hint = ("fmin,fmax are searched and found none that holds" if hinges_searched
-                else "selection.alternative_symbols=fmin,fmax searches for one")
+        hint = ("fmin,fmax are searched and found none that holds" if hinges is None
+                else f"selection.alternative_symbols={hinges} searches for one")
         log.info("laws that leave rows they do not describe (a kink they lack, e.g. a joint limit or a contact; "
                  "%s): %s", hint, "; ".join(found))
