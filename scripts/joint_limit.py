@@ -43,7 +43,7 @@ from mbrl_symbolic.fitting import shell_split
 SYMBOLS = {"saved": None, "default": "", "default+fmin,fmax": ",fmin,fmax"}
 BANDS = [(-0.1, 0.1), (0.8, 0.9), (0.9, 0.97), (0.97, 1.0), (0.99, 1.01)]
 OBS = ["x", "theta", "x_dot", "theta_dot"]
-FIELDS = ["run", "symbols", "x_low", "x_high", "output", "nmse", "train_s"]
+FIELDS = ["run", "seed", "symbols", "x_low", "x_high", "output", "nmse", "train_s"]
 RAIL = 0.95  # |x| from which the cart is at the slider's end (its range is |x| <= 1)
 
 def mujoco_transitions(env, box_low: np.ndarray, box_high: np.ndarray, band, n: int, rng) -> tuple:
@@ -126,8 +126,9 @@ def measure(cfg: omegaconf.DictConfig) -> List[dict]:
                                                 use_propagation=False)[0].numpy()[..., :len(OBS)]
             nmse = np.median(((predicted - changes) ** 2).mean(axis=1), axis=0) / changes.var(axis=0)
             for name, value in zip(OBS, nmse):
-                rows.append({"part": "nmse", "run": str(run_dir), "symbols": label, "x_low": band[0],
-                             "x_high": band[1], "output": name, "nmse": float(value), "train_s": round(train_s, 1)})
+                rows.append({"part": "nmse", "run": str(run_dir), "seed": int(run_cfg.seed), "symbols": label,
+                             "x_low": band[0], "x_high": band[1], "output": name, "nmse": float(value),
+                             "train_s": round(train_s, 1)})
             print(f"{label:20s} x in [{band[0]:+.2f}, {band[1]:+.2f}]: NMSE "
                   + ", ".join(f"{n} {v:.1e}" for n, v in zip(OBS, nmse)) + f" (round {train_s:.0f} s)")
     return rows
@@ -135,7 +136,7 @@ def measure(cfg: omegaconf.DictConfig) -> List[dict]:
 
 def summarise(rows: List[Dict], out: pathlib.Path) -> None:
     """``joint_limit_ends.csv`` (the ``end`` rows), ``joint_limit.csv`` (the ``nmse`` rows) and
-    ``joint_limit_summary.md``: per run, model and band, each observation's NMSE."""
+    ``joint_limit_summary.md``: per run (named by its seed), model and band, each observation's NMSE."""
     for name, part, fields in (("joint_limit_ends.csv", "end", ["run", "row", "x", "theta"]),
                                ("joint_limit.csv", "nmse", FIELDS)):
         with open(out / name, "w", newline="") as f:
@@ -147,8 +148,8 @@ def summarise(rows: List[Dict], out: pathlib.Path) -> None:
     for run, label, band in dict.fromkeys((r["run"], r["symbols"], (r["x_low"], r["x_high"])) for r in scored):
         cell = _sweep.cells(scored, run=run, symbols=label, x_low=band[0], x_high=band[1])
         nmse = {r["output"]: r["nmse"] for r in cell}
-        table.append([run, f"`{label}`", f"[{band[0]}, {band[1]}]", *(f"{nmse[n]:.1e}" for n in OBS), cell[0]["train_s"]])
-    header = ["run", "symbols", "cart position", *(f"{n} NMSE" for n in OBS), "round s"]
+        table.append([cell[0]["seed"], f"`{label}`", f"[{band[0]}, {band[1]}]", *(f"{nmse[n]:.1e}" for n in OBS), cell[0]["train_s"]])
+    header = ["run's seed", "symbols", "cart position", *(f"{n} NMSE" for n in OBS), "round s"]
     (out / "joint_limit_summary.md").write_text(_common.markdown_table(header, table))
     print(f"wrote {out}/joint_limit.csv and joint_limit_summary.md")
 

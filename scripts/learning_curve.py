@@ -8,10 +8,11 @@ transitions collected by the planning agent (added)} until the buffer holds
 by the plugin's config with `overrides=pets_cartpole` and the job's `dynamics_model`. A job's rows:
 one per evaluation episode.
 
-The run of docs/notes/results_log.md ("Learning curves on CartPole"; Operon's budget pinned to 2e5 as measured):
+The run of docs/benchmarks/classic_control.md (the shipped defaults; one Operon thread per search,
+since another run shared the second core):
 
-    .venv/bin/python scripts/learning_curve.py -m dynamics_model=symbolic,mlp seed=0,1,2 \
-        ++symbolic_search.row_evaluations=4e7 [hydra/launcher=local]
+    .venv/bin/python scripts/learning_curve.py -m dynamics_model=symbolic seed=0,1,2 dynamics_model.regressor.n_threads=1
+    .venv/bin/python scripts/learning_curve.py -m dynamics_model=mlp seed=0,1,2
 
 Settings: scripts/conf/learning_curve.yaml (`measure.*`, the paper's MLP training under
 `overrides:`, and any mbrl-symbolic key); rows and the summary (`learning_curve_summary.md`,
