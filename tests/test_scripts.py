@@ -25,7 +25,7 @@ def _inv_pendulum_pets(root, dynamics_model: str, *extra: str):
 
 @pytest.fixture(scope="module")
 def inv_pendulum_run(tmp_path_factory):
-    return _inv_pendulum_pets(tmp_path_factory.mktemp("pets"), "symbolic")
+    return _inv_pendulum_pets(tmp_path_factory.mktemp("pets"), "symbolic", "seed=3")
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +43,8 @@ def test_joint_limit_lists_episode_ends_and_scores_the_saved_model_and_both_oper
     assert len(table) == 3 * 5 * 4  # the run's model and two operator sets x cart-position bands x observations
     assert {r["symbols"] for r in table} == {"saved", "default", "default+fmin,fmax"}
     assert all(0 <= float(r["nmse"]) < np.inf for r in table)
+    summary = (tmp_path / "out" / "joint_limit_summary.md").read_text().splitlines()[2:]
+    assert len(summary) == 3 * 5 and all(line.startswith("| 3 |") for line in summary)  # named by the run's seed
 
 
 def test_undescribed_rows_scores_a_saved_runs_laws_on_its_buffer(tmp_path, inv_pendulum_run):
