@@ -40,12 +40,13 @@ def test_pages_names_a_stale_page_and_rewrites_it(tmp_path):
     shutil.copytree(ROOT / "docs" / "benchmarks", docs / "benchmarks")
     shutil.copytree(ROOT / "docs" / "results", docs / "results")
     summary = docs / "results" / "noise_pets_summary.md"
-    summary.write_text(summary.read_text().replace("200 [197, 200]", "199 [197, 200]"))
+    new_row = "| symbolic | 0.5 | 50 | 123 [45, 678] (n=3) |"  # a row no measurement wrote
+    summary.write_text(summary.read_text() + new_row + "\n")
     out = _pages("--check", docs=docs)
     assert out.returncode == 1 and "uncertainty.md is stale" in out.stderr, out.stderr
-    assert "199 [197, 200]" not in (docs / "benchmarks" / "uncertainty.md").read_text()  # --check changes nothing
+    assert new_row not in (docs / "benchmarks" / "uncertainty.md").read_text()  # --check changes nothing
     assert _pages(docs=docs).returncode == 0
-    assert "199 [197, 200]" in (docs / "benchmarks" / "uncertainty.md").read_text()
+    assert new_row in (docs / "benchmarks" / "uncertainty.md").read_text()
     assert _pages("--check", docs=docs).returncode == 0
     summary.unlink()
     out = _pages("--check", docs=docs)
