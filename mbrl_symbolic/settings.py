@@ -94,10 +94,10 @@ class BudgetConfig:
         "(needs selection.holdout=shell). Raise it on a machine with more cores for members that differ more; "
         "null: one search per member and output.", 18)
     fit_time_limit: Optional[float] = _doc(
-        "A safety net, in wall-clock seconds, for one training round, set far above a normal round so that the "
-        "equations depend on the seed and the data only. When it fires, the searches it stopped depend on this "
-        "machine's speed, and the round says so with a warning and in equations.md. Lower it only to bound a "
-        "round's time on a slow machine; null: none.",
+        "A safety net, in wall-clock seconds, for one training round's searches, set far above a normal round so "
+        "that the equations depend on the seed and the data only (the residual networks train after it, in "
+        "seconds). When it fires, the searches it stopped depend on this machine's speed, and the round says so "
+        "with a warning and in equations.md. Lower it only to bound a round's time on a slow machine; null: none.",
         3600.0)
 
     def __post_init__(self):
