@@ -12,7 +12,7 @@ The run of docs/benchmarks/classic_control.md (the shipped defaults; one Operon 
 since another run shared the second core):
 
     .venv/bin/python scripts/learning_curve.py -m dynamics_model=symbolic seed=0,1,2 dynamics_model.regressor.n_threads=1
-    .venv/bin/python scripts/learning_curve.py -m dynamics_model=mlp seed=0,1,2
+    .venv/bin/python scripts/learning_curve.py -m dynamics_model=mlp seed=0   # its planning: 4-5 s per step here
 
 Settings: scripts/conf/learning_curve.yaml (`measure.*`, the paper's MLP training under
 `overrides:`, and any mbrl-symbolic key); rows and the summary (`learning_curve_summary.md`,
